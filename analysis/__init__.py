@@ -1,0 +1,1 @@
+"""Reading stored sessions into tidy tables; metrics, statistics, charts and the report."""

@@ -1,0 +1,1 @@
+"""The feel laws and the simulated steer-by-wire plant. Pure and deterministic: numpy only."""

@@ -1,0 +1,77 @@
+"""Handwheel dynamics, eq. (1) of the paper, with a stick/slip (set-valued) Coulomb friction.
+
+    J * dw/dt = tau_motor + tau_hand - b * w - tau_f,   tau_f in [-Fs, Fs] when stuck
+
+Both input torques act on the wheel and are positive counter-clockwise; the paper's eq. (1)
+writes the human torque on the left-hand side, i.e. as a reaction, which we do not follow
+(see docs/model.md). The step is implicit in damping and friction (backward Euler for the
+velocity, then the angle from the new velocity): unconditionally stable for any b*dt/J and
+free of friction chatter, because the friction impulse is chosen in [-Fc*dt, Fc*dt] to stop the
+wheel exactly when it can.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from conditions.errors import ParameterError
+
+
+@dataclass(frozen=True, slots=True)
+class HandwheelParams:
+    """Physical handwheel parameters (paper section 5.1 where stated)."""
+
+    inertia: float = 0.019  # J_h [kg m^2], paper
+    damping: float = 0.368  # b_h [N m s/rad], paper
+    coulomb: float = 0.05  # kinetic Coulomb friction [N m]; not stated in the paper
+    stiction: float = 0.06  # break-away torque [N m], >= coulomb; not stated in the paper
+
+    def __post_init__(self) -> None:
+        for name in ("inertia",):
+            if not getattr(self, name) > 0:
+                raise ParameterError(f"handwheel.{name} must be positive, got {getattr(self, name)!r}")
+        for name in ("damping", "coulomb", "stiction"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ParameterError(f"handwheel.{name} must be a finite number >= 0, got {value!r}")
+        if self.stiction < self.coulomb:
+            raise ParameterError(
+                f"handwheel.stiction ({self.stiction}) must be at least handwheel.coulomb ({self.coulomb})"
+            )
+
+
+def handwheel_step(
+    p: HandwheelParams, theta: float, omega: float, tau_ext: float, dt: float
+) -> tuple[float, float]:
+    """One step of eq. (1): the new (theta, omega) after dt under the external torque tau_ext.
+
+    tau_ext is the sum of the motor and hand torques on the wheel. A wheel at (or crossing)
+    rest stays stuck while |tau_ext| does not exceed the break-away torque.
+    """
+    momentum = p.inertia * omega + dt * tau_ext  # J*w + impulse, before damping and friction
+    moving = omega != 0.0
+    limit = (p.coulomb if moving else p.stiction) * dt
+    if abs(momentum) <= limit:
+        omega_new = 0.0
+    else:
+        friction_impulse = math.copysign(p.coulomb * dt, momentum)
+        omega_new = (momentum - friction_impulse) / (p.inertia + p.damping * dt)
+        if moving and (omega_new > 0.0) != (omega > 0.0) and abs(tau_ext) <= p.stiction:
+            omega_new = 0.0  # a reversal through zero sticks unless the torque breaks away
+    return theta + dt * omega_new, omega_new
+
+
+@dataclass(slots=True)
+class HandwheelDynamics:
+    """The handwheel as a stateful object stepping eq. (1) at a fixed dt."""
+
+    params: HandwheelParams
+    dt: float = 0.001
+    theta: float = 0.0
+    omega: float = 0.0
+
+    def step(self, tau_motor: float, tau_hand: float) -> tuple[float, float]:
+        """Advance one step; returns the new (theta, omega)."""
+        self.theta, self.omega = handwheel_step(self.params, self.theta, self.omega, tau_motor + tau_hand, self.dt)
+        return self.theta, self.omega

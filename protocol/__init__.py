@@ -1,0 +1,1 @@
+"""Running a session: schedule, trials, control loop, safety, handwheel drivers, recording."""

@@ -1,0 +1,1 @@
+"""Handwheel drivers: one interface (`base.Handwheel`), several implementations."""

@@ -1,0 +1,103 @@
+"""The one interface every handwheel driver implements, and the state it reports.
+
+Modelled on python-can's split of `BusABC` from its interfaces: the control loop, the safety
+supervisor and the session runner only ever see this class.
+"""
+
+from __future__ import annotations
+
+import abc
+import enum
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+# A hand-torque source for simulated participants: (t, theta, omega) -> N*m, positive CCW.
+HandTorque = Callable[[float, float, float], float]
+
+
+class Fault(enum.IntFlag):
+    """Fault flags a device reports in its status (bit positions are the CAN profile's)."""
+
+    NONE = 0
+    WATCHDOG = 1 << 0  # commands stopped arriving: the device zeroed torque
+    BAD_COUNTER = 1 << 1  # a command repeated or skipped its rolling counter
+    BAD_CHECKSUM = 1 << 2  # a command failed its checksum
+    OVER_TORQUE = 1 << 3  # the device's own torque limit clipped a set-point
+    OVER_SPEED = 1 << 4  # the wheel turned faster than the device's limit
+    ESTOP = 1 << 5  # a hardware or software emergency stop is active
+    OVER_CURRENT = 1 << 6  # motor current above the drive's limit
+    ENCODER = 1 << 7  # encoder signal lost or implausible
+    NOT_ARMED = 1 << 8  # the power stage is disabled
+    BUS = 1 << 9  # host side: bus error, bus-off or the status went stale
+
+
+@dataclass(frozen=True, slots=True)
+class HandwheelState:
+    """The latest status of the wheel, in SI units, positive counter-clockwise (a left turn)."""
+
+    t: float  # device time of the sample [s]
+    theta: float  # handwheel angle [rad]
+    omega: float  # handwheel angular velocity [rad/s]
+    current: float = math.nan  # handwheel motor current [A]; nan where not measured
+    faults: Fault = Fault.NONE
+    counter: int = 0  # the status frame's rolling counter (0 for in-process drivers)
+
+
+class Handwheel(abc.ABC):
+    """A haptic handwheel: connect, read the latest state, command a torque, arm, stop, close.
+
+    `command` takes the torque the motor applies to the wheel [N*m, +CCW] after the safety
+    supervisor. Drivers never add torque of their own; the device zeroes torque when disarmed.
+    """
+
+    #: True for drivers whose wheel is simulated (in process or a simulated device on a bus).
+    simulated: bool = False
+    #: True where `step` advances the device in lockstep with the host (deterministic, any speed).
+    lockstep: bool = False
+
+    @abc.abstractmethod
+    def connect(self) -> None:
+        """Open the connection; the wheel stays disarmed (zero torque)."""
+
+    @abc.abstractmethod
+    def read(self) -> HandwheelState | None:
+        """The latest state, or None when no status has arrived yet."""
+
+    @abc.abstractmethod
+    def command(self, tau: float) -> None:
+        """Send a motor torque set-point [N*m]."""
+
+    @abc.abstractmethod
+    def arm(self) -> None:
+        """Enable the power stage (the supervisor soft-starts the torque afterwards)."""
+
+    @abc.abstractmethod
+    def disarm(self) -> None:
+        """Command zero torque and disable the power stage."""
+
+    @abc.abstractmethod
+    def estop(self) -> None:
+        """Emergency stop: zero torque now and latch until re-armed."""
+
+    @abc.abstractmethod
+    def close(self) -> None:
+        """Zero torque, disarm and release the connection. Safe to call more than once."""
+
+    def step(self, dt: float) -> None:
+        """Advance a lockstep device by dt seconds; free-running devices ignore it."""
+
+    def attach_hand(self, hand: HandTorque | None) -> None:
+        """Give a simulated wheel its (simulated) participant's hand torque; None for hands off."""
+        raise NotImplementedError(f"{type(self).__name__} has a real wheel: the hand on it is a person's")
+
+    def settings(self) -> dict:
+        """Driver and bus settings for the session's provenance record."""
+        return {"driver": type(self).__name__, "simulated": self.simulated}
+
+    def __enter__(self) -> "Handwheel":
+        self.connect()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
