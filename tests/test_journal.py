@@ -1,0 +1,160 @@
+"""The journal: append-only, fsynced per event, partial last line detected and recovered."""
+
+import json
+import math
+import os
+import stat
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from study.errors import StudyError
+from study.journal import Journal, read_journal
+
+
+def _write_events(path: Path, n: int) -> list[dict]:
+    with Journal(path) as j:
+        return [j.append({"event": "tick", "i": i}) for i in range(n)]
+
+
+def test_append_adds_monotonic_seq_and_utc_time(tmp_path):
+    path = tmp_path / "j.jsonl"
+    written = _write_events(path, 3)
+    assert [e["seq"] for e in written] == [1, 2, 3]
+    assert all(e["time"].endswith("+00:00") for e in written)
+    lines = path.read_text().splitlines()
+    assert [json.loads(line) for line in lines] == written
+    read = read_journal(path)
+    assert read.events == written and not read.truncated_tail and read.bad_lines == []
+
+
+def test_file_is_owner_only_and_reopen_continues_seq(tmp_path):
+    path = tmp_path / "j.jsonl"
+    _write_events(path, 2)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o600
+    with Journal(path) as j:
+        assert j.append({"event": "again"})["seq"] == 3
+    assert len(read_journal(path).events) == 3
+
+
+def test_append_fsyncs_every_event(tmp_path, monkeypatch):
+    calls = []
+    real = os.fsync
+    monkeypatch.setattr(os, "fsync", lambda fd: (calls.append(fd), real(fd)))
+    with Journal(tmp_path / "j.jsonl") as j:
+        before = len(calls)
+        j.append({"event": "a"})
+        j.append({"event": "b"})
+        assert len(calls) - before == 2
+
+
+def test_numpy_and_nan_values_become_plain_json(tmp_path):
+    path = tmp_path / "j.jsonl"
+    with Journal(path) as j:
+        j.append({"event": "x", "a": np.float64(1.5), "b": float("nan"), "c": np.arange(2), "d": (1, 2)})
+    (event,) = read_journal(path).events
+    assert event["a"] == 1.5 and event["b"] is None and event["c"] == [0, 1] and event["d"] == [1, 2]
+
+
+def test_caller_may_not_set_seq_or_omit_the_event_name(tmp_path):
+    with Journal(tmp_path / "j.jsonl") as j:
+        with pytest.raises(ValueError):
+            j.append({"event": "x", "seq": 9})
+        with pytest.raises(ValueError):
+            j.append({"kind": "x"})
+
+
+def test_second_writer_on_the_same_journal_is_refused(tmp_path):
+    path = tmp_path / "j.jsonl"
+    with Journal(path):
+        with pytest.raises(StudyError, match="another running session"):
+            Journal(path)
+
+
+@pytest.mark.parametrize("cut", [1, 7, -2])
+def test_truncated_last_line_is_detected_and_recovered_without_losing_bytes(tmp_path, cut):
+    path = tmp_path / "j.jsonl"
+    _write_events(path, 3)
+    whole = path.read_bytes()
+    line4 = (json.dumps({"seq": 4, "time": "t", "event": "tick", "i": 3}) + "\n").encode()
+    partial = line4[:cut]
+    with open(path, "ab") as fh:  # a power cut in the middle of a write
+        fh.write(partial)
+
+    read = read_journal(path)
+    assert read.truncated_tail and read.bad_lines == [4] and len(read.events) == 3
+    with pytest.raises(StudyError, match="opened for resume"):
+        Journal(path)
+
+    with Journal.open_for_resume(path) as j:
+        assert j.last_seq == 4  # the journal_recovered event
+        nxt = j.append({"event": "after"})
+    assert nxt["seq"] == 5
+    data = path.read_bytes()
+    assert data.startswith(whole + partial + b"\n")  # nothing rewritten, the partial line ended
+    copy = tmp_path / "j.jsonl.corrupt-1"
+    assert copy.read_bytes() == b"line 4: " + partial + b"\n"
+    assert stat.S_IMODE(copy.stat().st_mode) == 0o600
+
+    after = read_journal(path)
+    assert [e["event"] for e in after.events] == ["tick"] * 3 + ["journal_recovered", "after"]
+    recovered = after.events[3]
+    assert recovered["bad_lines"] == [4] and recovered["corrupt_copy"] == copy.name
+    assert after.bad_lines == [4] and after.unacknowledged == [] and not after.truncated_tail
+    with Journal(path) as j:  # once recovered, an ordinary open works
+        assert j.append({"event": "more"})["seq"] == 6
+
+
+def test_whole_json_without_its_newline_is_kept(tmp_path):
+    path = tmp_path / "j.jsonl"
+    _write_events(path, 1)
+    with open(path, "ab") as fh:
+        fh.write(json.dumps({"seq": 2, "time": "t", "event": "tick"}).encode())
+    read = read_journal(path)
+    assert read.unterminated and not read.truncated_tail and [e["seq"] for e in read.events] == [1, 2]
+    with Journal.open_for_resume(path) as j:
+        assert j.append({"event": "x"})["seq"] == 4  # after journal_recovered (seq 3)
+    assert [e["seq"] for e in read_journal(path).events] == [1, 2, 3, 4]
+    assert not (tmp_path / "j.jsonl.corrupt-1").exists()
+
+
+def test_corrupt_middle_line_and_repeated_recoveries_get_numbered_copies(tmp_path):
+    path = tmp_path / "j.jsonl"
+    _write_events(path, 2)
+    with open(path, "ab") as fh:
+        fh.write(b"\x00\x00garbage\n")
+    with Journal.open_for_resume(path) as j:
+        j.append({"event": "tick"})
+    with open(path, "ab") as fh:
+        fh.write(b'{"seq": 9')
+    with Journal.open_for_resume(path):
+        pass
+    assert (tmp_path / "j.jsonl.corrupt-1").exists() and (tmp_path / "j.jsonl.corrupt-2").exists()
+    read = read_journal(path)
+    assert read.bad_lines == [3, 6] and read.unacknowledged == []
+    seqs = [e["seq"] for e in read.events]
+    assert seqs == sorted(seqs) and len(set(seqs)) == len(seqs)
+
+
+def test_a_line_that_goes_back_in_seq_is_not_an_event(tmp_path):
+    path = tmp_path / "j.jsonl"
+    written = _write_events(path, 2)
+    with open(path, "ab") as fh:
+        fh.write((json.dumps(written[0]) + "\n").encode())  # a duplicated line
+    read = read_journal(path)
+    assert read.events == written and read.bad_lines == [3]
+
+
+def test_missing_journal_is_one_sentence(tmp_path):
+    with pytest.raises(StudyError, match="does not exist"):
+        read_journal(tmp_path / "none.jsonl")
+    with pytest.raises(StudyError, match="nothing to resume"):
+        Journal.open_for_resume(tmp_path / "none.jsonl")
+
+
+def test_nonfinite_never_written(tmp_path):
+    path = tmp_path / "j.jsonl"
+    with Journal(path) as j:
+        j.append({"event": "x", "v": math.inf})
+    assert "Infinity" not in path.read_text()
