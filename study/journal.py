@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from study.errors import StudyError
+from study.store import FILE_MODE, fsync_dir
 
-FILE_MODE = 0o600
 RECOVERED = "journal_recovered"
 
 
@@ -140,7 +140,7 @@ class Journal:
                 "(an interrupted write); it must be opened for resume to recover"
             )
         if not existed:
-            _fsync_dir(self.path.parent)
+            fsync_dir(self.path.parent)
 
     def _open(self) -> JournalRead:
         """Open for append, take the lock, then read what is there (under the lock)."""
@@ -188,7 +188,7 @@ class Journal:
                     fh.write(f"line {number}: ".encode() + lines[number - 1] + b"\n")
                 fh.flush()
                 os.fsync(fh.fileno())
-            _fsync_dir(self.path.parent)
+            fsync_dir(self.path.parent)
         if state.unterminated:
             os.write(self._fd, b"\n")
         self.append(
@@ -233,10 +233,3 @@ class Journal:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-
-def _fsync_dir(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
