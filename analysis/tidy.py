@@ -1,0 +1,237 @@
+"""Stored sessions -> tidy tables: ratings, trials and per-session provenance of one study folder.
+
+The files are found through `study.store` (the one module that knows names and formats); this
+module only concatenates them, orders conditions and factors the way the study defined them, and
+collects what the report needs to say about where the data came from.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from study.errors import StudyError
+
+RATING_KEYS = ["participant_id", "session", "condition", "factor", "rating"]
+
+
+@dataclass
+class StudyData:
+    """One study folder read into tables."""
+
+    dir: Path
+    ratings: Any  # pandas.DataFrame, long format (DESIGN section 7)
+    trials: Any  # pandas.DataFrame, one row per trial attempt, with `telemetry_path` absolute
+    sessions: list[dict]  # per session: participant_id, session, status, simulated, provenance
+    conditions: list[str]  # the study's order when known, then others as found
+    factors: list[str]
+    scale: tuple[float, float] | None
+    lock_angle: float | None  # rad, each side, from the configuration snapshot
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def simulated(self) -> bool:
+        """True when any session, trial or rating is marked simulated."""
+        if any(s.get("simulated") for s in self.sessions):
+            return True
+        for table in (self.ratings, self.trials):
+            if "simulated" in table and table["simulated"].map(_truthy).any():
+                return True
+        return False
+
+
+def _truthy(value: Any) -> bool:
+    if isinstance(value, str):
+        return value.strip().lower() in {"true", "1", "yes"}
+    return bool(value) and value == value
+
+
+def _read_table(path: Path, what: str):
+    import pandas as pd
+
+    from study.store import read_tsv
+
+    if not path.exists():
+        return pd.DataFrame()
+    try:
+        return read_tsv(path)
+    except (ValueError, UnicodeDecodeError, pd.errors.ParserError) as exc:
+        raise StudyError(f"the {what} table {path} cannot be read ({exc})") from None
+
+
+def ordered(preferred: list[str] | None, found: list[str]) -> list[str]:
+    """The preferred ids that occur in the data first, in that order, then the others as found."""
+    preferred = [p for p in (preferred or []) if p in found]
+    return preferred + [f for f in found if f not in preferred]
+
+
+def _ids(value: Any) -> list[str]:
+    """Ids from a list of strings, a list of tables with `id`, or a table keyed by id."""
+    if isinstance(value, dict):
+        return [str(k) for k, v in value.items() if isinstance(v, dict)] or []
+    if isinstance(value, list):
+        out = []
+        for item in value:
+            if isinstance(item, str):
+                out.append(item)
+            elif isinstance(item, dict) and "id" in item:
+                out.append(str(item["id"]))
+        return out
+    return []
+
+
+def config_snapshot(info: dict) -> dict:
+    """The study configuration stored in a session.json (under `config`, or its `mapping`)."""
+    config = info.get("config") or {}
+    if isinstance(config, dict) and isinstance(config.get("mapping"), dict):
+        config = config["mapping"]
+    return config if isinstance(config, dict) else {}
+
+
+def study_order(config: dict) -> tuple[list[str], list[str]]:
+    """Condition and factor ids in the order the configuration defines them."""
+    conditions = config.get("conditions", {})
+    ratings = config.get("ratings", {})
+    cond_ids = _ids(conditions.get("ids", [])) if isinstance(conditions, dict) else []
+    factor_ids = _ids(ratings.get("factors", [])) if isinstance(ratings, dict) else []
+    return cond_ids, factor_ids
+
+
+def config_scale(config: dict) -> tuple[float, float] | None:
+    """The rating scale (min, max) from the configuration, when stated."""
+    ratings = config.get("ratings", {})
+    if not isinstance(ratings, dict):
+        return None
+    scale = ratings.get("scale", ratings)
+    if isinstance(scale, dict):
+        lo, hi = scale.get("min", scale.get("scale_min")), scale.get("max", scale.get("scale_max"))
+    elif isinstance(scale, list) and len(scale) == 2:
+        lo, hi = scale
+    else:
+        return None
+    if isinstance(lo, (int, float)) and isinstance(hi, (int, float)) and lo < hi:
+        return float(lo), float(hi)
+    return None
+
+
+def config_lock_angle(config: dict) -> float | None:
+    """The lock angle each side in rad, from `lock.range_deg` / `lock.angle_deg` / `lock.range_rad`."""
+    import math
+
+    lock = config.get("lock", {})
+    if not isinstance(lock, dict):
+        return None
+    for key, to_rad in (("range_deg", math.radians), ("angle_deg", math.radians), ("lock_deg", math.radians),
+                        ("range_rad", float), ("angle_rad", float)):
+        value = lock.get(key)
+        if isinstance(value, (int, float)) and value > 0:
+            return float(to_rad(value))
+    return None
+
+
+def provenance(info: dict) -> dict:
+    """What the report states about one session's origin: versions, seeds, config hash, commit."""
+    keys = ("config_sha256", "seed", "seeds", "versions", "git_commit", "driver", "status",
+            "simulated", "simulated_handwheel", "simulated_participant", "order", "started", "platform")
+    out = {k: info[k] for k in keys if k in info}
+    nested = info.get("provenance")
+    if isinstance(nested, dict):
+        out.update({k: v for k, v in nested.items() if k in keys and k not in out})
+    return out
+
+
+def _session_simulated(info: dict) -> bool:
+    flags = [info.get(k) for k in ("simulated", "simulated_handwheel", "simulated_participant")]
+    nested = info.get("provenance")
+    if isinstance(nested, dict):
+        flags += [nested.get(k) for k in ("simulated", "simulated_handwheel", "simulated_participant")]
+    return any(_truthy(f) for f in flags if f is not None and not isinstance(f, dict)) or any(
+        isinstance(f, dict) and any(_truthy(v) for v in f.values()) for f in flags
+    )
+
+
+def load_study(study_dir: Path) -> StudyData:
+    """Read every session of a study folder; a folder without sessions is a StudyError."""
+    import pandas as pd
+
+    from study.store import StudyPaths, read_json
+
+    study_dir = Path(study_dir)
+    if not study_dir.is_dir():
+        raise StudyError(f"{study_dir} is not a folder")
+    all_paths = list(StudyPaths(study_dir).sessions())
+    if not all_paths:
+        raise StudyError(f"{study_dir} holds no sessions (no sub-*/ses-*/*_session.json)")
+    sessions, ratings, trials, problems = [], [], [], []
+    cond_order: list[str] = []
+    factor_order: list[str] = []
+    scale = lock_angle = None
+    for paths in all_paths:
+        info = read_json(paths.session_json)
+        config = config_snapshot(info)
+        c_ids, f_ids = study_order(config)
+        cond_order = cond_order or c_ids
+        factor_order = factor_order or f_ids
+        scale = scale or config_scale(config)
+        lock_angle = lock_angle or config_lock_angle(config)
+        sessions.append({"participant_id": paths.subject, "session": paths.session,
+                         "status": info.get("status", "unknown"), "simulated": _session_simulated(info),
+                         "provenance": provenance(info)})
+        r = _read_table(paths.ratings_tsv, "ratings")
+        if r.empty:
+            problems.append(f"{paths.subject} {paths.session}: no ratings recorded.")
+        else:
+            ratings.append(r)
+        t = _read_table(paths.trials_tsv, "trials")
+        if not t.empty:
+            if "telemetry" in t:
+                t["telemetry_path"] = [str(paths.dir / p) if isinstance(p, str) else None for p in t["telemetry"]]
+            trials.append(t)
+    ratings_df = pd.concat(ratings, ignore_index=True) if ratings else pd.DataFrame(columns=RATING_KEYS)
+    missing = [c for c in RATING_KEYS if c not in ratings_df.columns]
+    if missing:
+        raise StudyError(f"the ratings tables of {study_dir} lack the column(s) {', '.join(missing)}")
+    trials_df = pd.concat(trials, ignore_index=True) if trials else pd.DataFrame()
+    if scale is None and {"scale_min", "scale_max"} <= set(ratings_df.columns) and len(ratings_df):
+        lo, hi = ratings_df["scale_min"].dropna().unique(), ratings_df["scale_max"].dropna().unique()
+        if len(lo) == 1 and len(hi) == 1:
+            scale = (float(lo[0]), float(hi[0]))
+    found_c = list(dict.fromkeys(ratings_df["condition"].dropna().astype(str)))
+    if "condition" in trials_df:
+        found_c += [c for c in dict.fromkeys(trials_df["condition"].dropna().astype(str)) if c not in found_c]
+    found_f = list(dict.fromkeys(ratings_df["factor"].dropna().astype(str)))
+    return StudyData(study_dir, ratings_df, trials_df, sessions, ordered(cond_order, found_c),
+                     ordered(factor_order, found_f), scale, lock_angle, problems)
+
+
+def read_telemetry(path: str | Path):
+    """One trial's telemetry as a DataFrame (via the store's reader when it provides one)."""
+    import pandas as pd
+
+    from study import store
+
+    reader = getattr(store, "read_telemetry", None)
+    path = Path(path)
+    if not path.exists():
+        raise StudyError(f"the telemetry file {path} does not exist")
+    try:
+        if reader is not None:
+            return reader(path)
+        return pd.read_parquet(path)
+    except (OSError, ValueError) as exc:
+        raise StudyError(f"the telemetry file {path} cannot be read ({exc})") from None
+
+
+def target_of(value: Any) -> dict:
+    """A trial's target as a dict (stored as JSON text in trials.tsv)."""
+    if isinstance(value, dict):
+        return value
+    if isinstance(value, str) and value.strip().startswith("{"):
+        try:
+            parsed = json.loads(value)
+        except json.JSONDecodeError:
+            return {}
+        return parsed if isinstance(parsed, dict) else {}
+    return {}
