@@ -234,7 +234,7 @@ class TrialsSection:
 
 @dataclass(frozen=True)
 class Anchor:
-    """A verbal anchor for the ratings from..to (inclusive)."""
+    """A verbal anchor for the ratings low..high (inclusive)."""
 
     low: int
     high: int
@@ -308,7 +308,7 @@ class StudyConfig:
                 "scale_min": r.scale_min,
                 "scale_max": r.scale_max,
                 "allow_change": r.allow_change,
-                "anchors": [{"from": a.low, "to": a.high, "text": a.text} for a in r.anchors],
+                "anchors": [dict(vars(a)) for a in r.anchors],
                 "factors": [dict(vars(f)) for f in r.factors],
             },
         }
@@ -630,7 +630,7 @@ def _ratings(t: _Table, error) -> RatingsSection:
     anchors = []
     for i, item in enumerate(t.items("anchors")):
         a = _Table(item, f"ratings.anchors[{i}]", error)
-        anchor = Anchor(a.integer("from", lo=lo, hi=hi), a.integer("to", lo=lo, hi=hi), a.text("text"))
+        anchor = Anchor(a.integer("low", lo=lo, hi=hi), a.integer("high", lo=lo, hi=hi), a.text("text"))
         a.done()
         expected = anchors[-1].high + 1 if anchors else lo
         if anchor.low != expected or anchor.high < anchor.low:

@@ -148,9 +148,9 @@ BAD = [
     # scale and anchors
     (lambda m: m["ratings"].update(scale_max=1), "ratings.scale_max (1) must be greater than ratings.scale_min (1)"),
     (lambda m: m["ratings"].update(scale_min=2.5), "ratings.scale_min must be a whole number"),
-    (lambda m: m["ratings"]["anchors"][1].update({"from": 3}), "ratings.anchors[1] must cover 2 upwards"),
+    (lambda m: m["ratings"]["anchors"][1].update(low=3), "ratings.anchors[1] must cover 2 upwards"),
     (lambda m: m["ratings"]["anchors"].pop(), "ratings.anchors must cover the scale up to 10, they end at 8"),
-    (lambda m: m["ratings"]["anchors"][6].update(to=11), "ratings.anchors[6].to must be <= 10"),
+    (lambda m: m["ratings"]["anchors"][6].update(high=11), "ratings.anchors[6].high must be <= 10"),
 ]
 
 
