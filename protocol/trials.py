@@ -1,0 +1,329 @@
+"""The trial scripts of a condition: familiarisation, return, lock-to-lock and frequency sweep.
+
+A trial is a fixed-duration plan in trial time (seconds since the trial started): the target angle
+shown on the console (NaN when there is none), the cue to read out, the simulated participant's
+intention (`protocol.participant.HandPlan`), and the summary measures computed from the trial's
+telemetry. Trials are pure descriptions: the session runner feeds them to the control loop.
+
+On a real rig a person follows the instruction and the live target; with a simulated wheel the
+participant model follows the same plan. Each trial starts with the wheel at rest at centre
+(the operator asks the subject to centre the wheel; the simulated wheel is reset there).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from protocol.participant import HandMode, HandPlan
+
+TRIAL_TYPES = ("familiarisation", "return", "lock", "sweep")
+SIDES = {"left": 1.0, "right": -1.0}  # positive angles are counter-clockwise: a left turn
+DEG = math.pi / 180.0
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One trial of a condition: what it asks, how long it lasts, and its plan in trial time."""
+
+    trial_id: str  # unique within a condition, folder-safe (e.g. 'return-left-30')
+    trial_type: str  # one of TRIAL_TYPES
+    duration_s: float
+    instruction: str  # read to the subject before the trial
+    target: dict = field(default_factory=dict)  # what the trial asks, for the journal (degrees, Hz, s)
+
+    # -- the plan in trial time ------------------------------------------------------------
+    def target_angle(self, t: float) -> float:
+        """The target angle shown on the console [rad], NaN when the subject steers freely."""
+        return math.nan
+
+    def cue(self, t: float) -> str:
+        """The short cue on the console at trial time t."""
+        return ""
+
+    def plan(self, t: float) -> HandPlan:
+        """What a (simulated) participant intends at trial time t."""
+        return HandPlan(HandMode.OFF)
+
+    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
+        """The trial's objective measures from its telemetry columns (degrees, seconds, N*m)."""
+        return {}
+
+
+# ----------------------------------------------------------------------------- familiarisation
+
+
+@dataclass(frozen=True)
+class Familiarisation(Trial):
+    """Free steering for a set time; a simulated participant steers gently left and right."""
+
+    amplitude: float = 30 * DEG  # gentle steering amplitude of the simulated participant [rad]
+
+    def cue(self, t: float) -> str:
+        return "steer freely"
+
+    def plan(self, t: float) -> HandPlan:
+        a = self.amplitude
+        return HandPlan(HandMode.TRACK, 0.75 * a * math.sin(2 * math.pi * 0.25 * t) + 0.25 * a * math.sin(2 * math.pi * 0.7 * t))
+
+    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
+        theta, tau = columns["theta"], columns["tau_cmd"]
+        return {
+            "max_abs_angle_deg": float(np.max(np.abs(theta)) / DEG) if len(theta) else math.nan,
+            "rms_torque_nm": float(np.sqrt(np.mean(tau**2))) if len(tau) else math.nan,
+        }
+
+
+# ----------------------------------------------------------------------------- return (free control)
+
+
+@dataclass(frozen=True)
+class ReturnTrial(Trial):
+    """Turn to the release angle, hold it, let go on the cue: the wheel's free return is recorded."""
+
+    angle: float = 0.0  # signed release angle [rad]
+    ramp_speed: float = 90 * DEG  # how fast the target moves out to the release angle [rad/s]
+    hold_s: float = 1.0
+    record_s: float = 4.0
+
+    @property
+    def ramp_s(self) -> float:
+        return abs(self.angle) / self.ramp_speed
+
+    @property
+    def release_t(self) -> float:
+        """Trial time of the let-go cue [s]."""
+        return self.ramp_s + self.hold_s
+
+    def target_angle(self, t: float) -> float:
+        if t >= self.release_t:
+            return math.nan
+        return math.copysign(min(t * self.ramp_speed, abs(self.angle)), self.angle)
+
+    def cue(self, t: float) -> str:
+        if t < self.ramp_s:
+            return f"turn to {self.angle / DEG:+.0f} deg"
+        if t < self.release_t:
+            return "hold"
+        return "LET GO - hands off"
+
+    def plan(self, t: float) -> HandPlan:
+        if t >= self.release_t:
+            return HandPlan(HandMode.OFF)
+        return HandPlan(HandMode.TRACK, self.target_angle(t))
+
+    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
+        t, theta = columns["t"], columns["theta"]
+        t = t - t[0] if len(t) else t
+        after = t >= self.release_t
+        return {"release_angle_deg": self.angle / DEG, **free_return_measures(t[after], theta[after], self.angle)}
+
+
+def free_return_measures(t: np.ndarray, theta: np.ndarray, release_angle: float, band_deg: float = 2.0) -> dict:
+    """Free-control measures of a return from release_angle towards centre (paper section 4.3).
+
+    All angles are in degrees towards the release side (a residual of +3 is 3 deg short of centre).
+    angle_at_release_deg: where the wheel was when the hands came off; return_time_s: time from
+    release until |theta| first enters the band (+-band_deg) around centre; overshoot_deg: the
+    furthest excursion past centre on the other side; oscillations: centre crossings through the
+    band (a crossing counts when the angle goes from one side of the band to the other);
+    residual_deg: the mean angle over the last 10 % of the record; settling_time_s: the last time
+    the wheel was outside the band.
+    """
+    nan = math.nan
+    if len(t) < 2:
+        return dict.fromkeys(
+            ("angle_at_release_deg", "return_time_s", "overshoot_deg", "oscillations", "residual_deg", "settling_time_s"), nan
+        )
+    side = 1.0 if release_angle >= 0 else -1.0
+    signed = side * theta / DEG  # degrees, positive on the release side
+    t = t - t[0]
+    band = band_deg
+    inside = np.abs(signed) <= band
+    first_in = np.flatnonzero(inside)
+    outside = np.flatnonzero(~inside)
+    crossings, state = 0, (1 if signed[0] > band else (-1 if signed[0] < -band else 0))
+    for value in signed:
+        now = 1 if value > band else (-1 if value < -band else 0)
+        if now and state and now != state:
+            crossings += 1
+        if now:
+            state = now
+    tail = max(1, len(t) // 10)
+    return {
+        "angle_at_release_deg": float(signed[0]),
+        "return_time_s": float(t[first_in[0]]) if len(first_in) else nan,
+        "overshoot_deg": float(max(0.0, -float(np.min(signed)))),
+        "oscillations": int(crossings),
+        "residual_deg": float(np.mean(signed[-tail:])),
+        "settling_time_s": float(t[outside[-1]]) if len(outside) else 0.0,
+    }
+
+
+# ----------------------------------------------------------------------------- lock-to-lock
+
+
+@dataclass(frozen=True)
+class LockTrial(Trial):
+    """Turn to one lock and feel the wall; contact, penetration and felt wall stiffness are recorded."""
+
+    side: float = 1.0  # +1 left, -1 right
+    lock_angle: float = 120 * DEG  # the configured lock [rad] (positive)
+    ramp_speed: float = 90 * DEG
+    beyond: float = 15 * DEG  # how far past the lock the participant intends to push [rad]
+    hold_s: float = 1.0
+
+    @property
+    def approach_s(self) -> float:
+        return (self.lock_angle + self.beyond) / self.ramp_speed
+
+    def cue(self, t: float) -> str:
+        return f"turn {'left' if self.side > 0 else 'right'} to the lock and push gently"
+
+    def plan(self, t: float) -> HandPlan:
+        reach = min(t * self.ramp_speed, self.lock_angle + self.beyond)
+        if t >= self.approach_s + self.hold_s:
+            return HandPlan(HandMode.OFF)
+        mode = HandMode.PUSH if reach >= self.lock_angle else HandMode.TRACK
+        return HandPlan(mode, self.side * reach)
+
+    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
+        return wall_measures(columns["theta"], columns["tau_law"], self.side, lock_angle)
+
+
+def wall_measures(theta: np.ndarray, tau: np.ndarray, side: float, lock_angle: float) -> dict:
+    """What the subject felt at one lock: contact, penetration, peak resisting torque, felt stiffness.
+
+    wall_stiffness is the least-squares slope of the resisting law torque (-side * tau) against the
+    penetration beyond the lock, over the samples past the lock [N*m/rad]; NaN without contact.
+    """
+    signed = side * np.asarray(theta)
+    resisting = -side * np.asarray(tau)
+    beyond = signed > lock_angle
+    depth = signed[beyond] - lock_angle
+    out = {
+        "contact": bool(beyond.any()),
+        "max_angle_deg": float(np.max(signed) / DEG) if len(signed) else math.nan,
+        "penetration_deg": float(np.max(depth) / DEG) if beyond.any() else 0.0,
+        "peak_wall_torque_nm": float(np.max(resisting[beyond])) if beyond.any() else math.nan,
+        "wall_stiffness": math.nan,
+    }
+    if beyond.sum() >= 5 and np.ptp(depth) > 0:
+        slope, _ = np.polyfit(depth, resisting[beyond], 1)
+        out["wall_stiffness"] = float(slope)
+    return out
+
+
+# ----------------------------------------------------------------------------- frequency sweep
+
+
+@dataclass(frozen=True)
+class SweepTrial(Trial):
+    """Follow a sinusoidal target angle on the console at one frequency."""
+
+    frequency_hz: float = 0.5
+    amplitude: float = 30 * DEG
+    cycles: float = 2.0
+
+    def target_angle(self, t: float) -> float:
+        return self.amplitude * math.sin(2 * math.pi * self.frequency_hz * t)
+
+    def cue(self, t: float) -> str:
+        return f"follow the target ({self.frequency_hz:g} Hz)"
+
+    def plan(self, t: float) -> HandPlan:
+        return HandPlan(HandMode.TRACK, self.target_angle(t))
+
+    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
+        theta, target = columns["theta"], columns["target"]
+        err = (theta - target) / DEG
+        return {
+            "frequency_hz": self.frequency_hz,
+            "tracking_rms_deg": float(np.sqrt(np.mean(err**2))) if len(err) else math.nan,
+            "tracking_peak_deg": float(np.max(np.abs(err))) if len(err) else math.nan,
+            "amplitude_reached_deg": float(np.max(np.abs(theta)) / DEG) if len(theta) else math.nan,
+        }
+
+
+# ----------------------------------------------------------------------------- a condition's trial list
+
+
+def build_trials(trials: Mapping, lock_angle: float) -> list[Trial]:
+    """The trial list run for every condition, in order, from the validated `[trials]` mapping.
+
+    The mapping is `StudyConfig.to_mapping()["trials"]` (degrees and seconds): familiarisation_s;
+    return {angles_deg, sides, hold_s, record_s, ramp_deg_s, repeats}; lock {sides, hold_s,
+    timeout_s}; sweep {frequencies_hz, amplitude_deg, cycles, min_duration_s}. Order: the
+    familiarisation, the returns (each side, each angle, each repeat), the locks, the sweeps.
+    """
+    out: list[Trial] = []
+    fam_s = float(trials.get("familiarisation_s", 0))
+    if fam_s > 0:
+        out.append(
+            Familiarisation(
+                "familiarisation",
+                "familiarisation",
+                fam_s,
+                f"Steer freely for {fam_s:g} s to get to know this steering feel.",
+                {"duration_s": fam_s},
+            )
+        )
+    ret = trials["return"]
+    hold, record, repeats = float(ret["hold_s"]), float(ret["record_s"]), int(ret.get("repeats", 1))
+    for side in ret["sides"]:
+        for angle_deg in ret["angles_deg"]:
+            for rep in range(1, repeats + 1):
+                angle = SIDES[side] * float(angle_deg) * DEG
+                trial = ReturnTrial(
+                    f"return-{side}-{float(angle_deg):g}" + (f"-r{rep}" if repeats > 1 else ""),
+                    "return",
+                    0.0,
+                    f"Turn {side} to the target ({float(angle_deg):g} deg) shown on the screen and hold it "
+                    "there; when you hear 'let go', take both hands off the wheel.",
+                    {"angle_deg": angle / DEG, "side": side, "hold_s": hold, "record_s": record, "repeat": rep},
+                    angle=angle,
+                    ramp_speed=float(ret["ramp_deg_s"]) * DEG,
+                    hold_s=hold,
+                    record_s=record,
+                )
+                out.append(_with_duration(trial, trial.release_t + record))
+    lock = trials["lock"]
+    for side in lock["sides"]:
+        hold = float(lock["hold_s"])
+        trial = LockTrial(
+            f"lock-{side}",
+            "lock",
+            0.0,
+            f"Turn {side} until the wheel stops at its lock, push gently against it, then let go.",
+            {"side": side, "lock_deg": lock_angle / DEG, "hold_s": hold},
+            side=SIDES[side],
+            lock_angle=lock_angle,
+            hold_s=hold,
+        )
+        out.append(_with_duration(trial, min(trial.approach_s + hold + 0.5, float(lock["timeout_s"]))))
+    sweep = trials["sweep"]
+    amplitude, cycles = float(sweep["amplitude_deg"]) * DEG, float(sweep["cycles"])
+    for f in sweep["frequencies_hz"]:
+        f = float(f)
+        out.append(
+            SweepTrial(
+                f"sweep-{f:g}hz",
+                "sweep",
+                max(cycles / f, float(sweep.get("min_duration_s", 0.0))),
+                f"Follow the moving target on the screen with the wheel as closely as you can ({f:g} Hz).",
+                {"frequency_hz": f, "amplitude_deg": amplitude / DEG, "cycles": cycles},
+                frequency_hz=f,
+                amplitude=amplitude,
+                cycles=cycles,
+            )
+        )
+    return out
+
+
+def _with_duration(trial: Trial, duration_s: float) -> Trial:
+    import dataclasses
+
+    return dataclasses.replace(trial, duration_s=duration_s)

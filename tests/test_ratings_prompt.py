@@ -1,0 +1,86 @@
+"""The rating prompt: every factor required, bad answers re-prompted, changes recorded."""
+
+import itertools
+
+import pytest
+from hypothesis import given, strategies as st
+
+from protocol.ratings import Factor, PromptClosed, Scale, collect_ratings, from_config, parse_rating
+
+FACTORS = [Factor("realism", "Realistic feel", "How realistic?"), Factor("stability", "Stability", "How stable?")]
+SCALE = Scale(1, 10)
+
+
+def run_prompt(lines, **kw):
+    answers = iter(lines)
+    said, recorded = [], []
+    ticks = itertools.count()
+    values = collect_ratings(
+        FACTORS, SCALE, "B", lambda prompt: next(answers, None), said.append, recorded.append,
+        clock=lambda: float(next(ticks)), **kw,
+    )
+    return values, said, recorded
+
+
+@pytest.mark.parametrize("bad", ["", "abc", "0", "11", "5.5", "-3", "nan", "inf", "1e3", "seven"])
+def test_every_kind_of_bad_answer_is_re_prompted_with_a_reason(bad):
+    values, said, recorded = run_prompt([bad, "7", "4", ""])
+    assert values == {"realism": 7, "stability": 4}
+    assert [a.rating for a in recorded] == [7, 4]
+    reasons = [s for s in said if "whole number from 1 to 10" in s]
+    assert len(reasons) == 1
+
+
+def test_a_whole_float_answer_is_accepted():
+    assert parse_rating(" 8.0 ", SCALE) == (8, "")
+
+
+@given(st.text(max_size=8))
+def test_parse_accepts_exactly_the_integers_on_the_scale(text):
+    value, why = parse_rating(text, SCALE)
+    if value is None:
+        assert why.endswith("from 1 to 10.")
+    else:
+        assert 1 <= value <= 10 and float(text) == value
+
+
+def test_a_change_is_recorded_with_the_previous_value_and_times():
+    values, _, recorded = run_prompt(["7", "4", "realism", "9", ""])
+    assert values == {"realism": 9, "stability": 4}
+    assert [(a.factor, a.rating, a.previous) for a in recorded] == [
+        ("realism", 7, []), ("stability", 4, []), ("realism", 9, [7])]
+    assert all(a.answered > a.prompt_started for a in recorded)
+
+
+def test_an_unknown_factor_name_at_the_change_step_is_explained():
+    values, said, _ = run_prompt(["7", "4", "colour", ""])
+    assert values == {"realism": 7, "stability": 4}
+    assert any("'colour' is not one of the factors" in s for s in said)
+
+
+def test_no_change_step_when_changes_are_not_allowed():
+    values, _, recorded = run_prompt(["7", "4"], allow_change=False)
+    assert len(recorded) == 2
+
+
+def test_end_of_input_keeps_what_was_recorded_and_raises():
+    recorded = []
+    with pytest.raises(PromptClosed, match="stability"):
+        answers = iter(["6", None])
+        collect_ratings(FACTORS, SCALE, "B", lambda prompt: next(answers), lambda s: None, recorded.append)
+    assert [a.rating for a in recorded] == [6]
+
+
+def test_factors_already_rated_are_not_asked_again():
+    values, _, recorded = run_prompt(["3", ""], already={"realism": 8})
+    assert values == {"realism": 8, "stability": 3}
+    assert [a.factor for a in recorded] == ["stability"]
+
+
+def test_from_config_reads_factors_scale_and_anchors():
+    factors, scale, allow = from_config({
+        "scale_min": 1, "scale_max": 10, "allow_change": False,
+        "anchors": [{"low": 1, "high": 5, "text": "bad"}, {"low": 6, "high": 10, "text": "good"}],
+        "factors": [{"id": "realism", "label": "Realism", "question": "Q?"}]})
+    assert factors == [Factor("realism", "Realism", "Q?")] and not allow
+    assert scale.text() == "1-5 bad | 6-10 good"
