@@ -132,9 +132,23 @@ class StudyPaths:
 
 
 def ensure_dir(path: Path) -> Path:
-    """Create a folder (and parents) readable by its owner only."""
-    path.mkdir(parents=True, exist_ok=True, mode=DIR_MODE)
-    os.chmod(path, DIR_MODE)
+    """Create a folder and any missing parents, each readable by its owner only (0700).
+
+    Folders that already exist are left as they are (an output folder may be shared, e.g. /tmp);
+    the study's own folders are made owner-only by `init_study` and `create_session`.
+    """
+    path = Path(path)
+    missing = []
+    probe = path
+    while not probe.exists():
+        missing.append(probe)
+        probe = probe.parent
+    for folder in reversed(missing):
+        try:
+            folder.mkdir(mode=DIR_MODE)
+        except FileExistsError:
+            pass
+        os.chmod(folder, DIR_MODE)  # mkdir's mode is masked by the umask
     return path
 
 
@@ -202,3 +216,201 @@ def read_tsv(path: Path):
     import pandas as pd
 
     return pd.read_csv(path, sep="\t", na_values=[NA], keep_default_na=False)
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables of a session (their rows are derived from the journal by protocol.recorder)
+
+TRIAL_COLUMNS = [
+    "participant_id", "session", "condition", "code", "block", "trial_id", "trial_type", "target",
+    "attempt", "status", "reason", "started", "ended", "telemetry", "n_samples", "overruns",
+    "lateness_p99_us", "summary", "simulated",
+]  # fmt: skip
+RATING_COLUMNS = [
+    "participant_id", "session", "condition", "code", "factor", "rating", "scale_min", "scale_max",
+    "prompt_started", "answered", "changes", "simulated",
+]  # fmt: skip
+PARTICIPANT_COLUMNS = ["participant_id", "sessions", "sessions_completed", "simulated", "pilot"]
+PARTICIPANT_DESCRIPTIONS = {
+    "participant_id": {"Description": "Participant label, sub-<label>; no names are stored."},
+    "sessions": {"Description": "Number of session folders of this participant."},
+    "sessions_completed": {"Description": "Number of those sessions that completed."},
+    "simulated": {
+        "Description": "Whether the participant or the handwheel of any session was simulated.",
+        "Levels": {"true": "simulated in at least one session", "false": "a person on a real rig throughout"},
+    },
+    "pilot": {"Description": "Whether the sessions belong to a pilot study (study.pilot in the configuration)."},
+}
+STATUSES = ("new", "interrupted", "completed", "aborted")
+
+
+class SessionExists(StudyError):
+    """A subject/session that already has data: never overwritten; `status` says what it is."""
+
+    def __init__(self, paths: SessionPaths, status: str, message: str) -> None:
+        super().__init__(message)
+        self.paths = paths
+        self.status = status
+
+
+def session_status(paths: SessionPaths) -> str:
+    """'new' (no journal, or an empty one), 'completed', 'aborted', or 'interrupted' (anything else)."""
+    from study.journal import read_journal
+
+    if not paths.journal.exists() or paths.journal.stat().st_size == 0:
+        return "new"
+    kinds = {e.get("event") for e in read_journal(paths.journal).events}
+    if "session_completed" in kinds:
+        return "completed"
+    if "session_aborted" in kinds:
+        return "aborted"
+    return "interrupted"
+
+
+def next_free_session(study: StudyPaths, subject: str) -> str:
+    """The first session label of a subject that holds no data yet."""
+    n = 1
+    while session_status(study.session(subject, n)) != "new":
+        n += 1
+    return session_label(n)
+
+
+def init_study(study_dir: Path, *, name: str, description: str = "", pilot: bool = False,
+               simulated: bool = False) -> StudyPaths:
+    """Create (or check) a study folder: owner-only, with dataset_description.json naming the study.
+
+    A folder that already holds another study (a different name) is refused, so two studies never mix.
+    """
+    study = StudyPaths(Path(study_dir))
+    if study.dir.exists() and not study.dir.is_dir():
+        raise StudyError(f"the study folder {study.dir} exists and is not a folder")
+    ensure_dir(study.dir)
+    os.chmod(study.dir, DIR_MODE)
+    if study.dataset_description.exists():
+        existing = read_json(study.dataset_description)
+        if existing.get("Name") != name:
+            raise StudyError(
+                f"{study.dir} holds the study {existing.get('Name')!r}, not {name!r}; choose another --data folder"
+            )
+        if pilot and not existing.get("Pilot") or simulated and not existing.get("Simulated"):
+            existing.update(Pilot=bool(existing.get("Pilot")) or pilot,
+                            Simulated=bool(existing.get("Simulated")) or simulated)
+            atomic_write_json(study.dataset_description, existing)
+        return study
+    from study import __version__
+
+    atomic_write_json(study.dataset_description, {
+        "Name": name,
+        "BIDSVersion": "1.9.0",
+        "DatasetType": "raw",
+        "Description": description,
+        "Pilot": pilot,
+        "Simulated": simulated,
+        "GeneratedBy": [{"Name": "steerfeel-study", "Version": __version__}],
+    })  # fmt: skip
+    return study
+
+
+def create_session(study: StudyPaths, subject: str, session: int | str) -> SessionPaths:
+    """The folders of a new subject/session (0700); an existing one raises SessionExists, never overwritten.
+
+    An interrupted session (status 'interrupted') is for the runner to resume; a completed or
+    aborted one is refused with the next free session number.
+    """
+    paths = study.session(subject, session)
+    status = session_status(paths)
+    where = f"{paths.subject} {paths.session}"
+    if status == "completed":
+        raise SessionExists(paths, status, f"{where} is already completed and is never overwritten; "
+                            f"the next free session is {next_free_session(study, paths.subject)}")
+    if status == "aborted":
+        raise SessionExists(paths, status, f"{where} was aborted and is kept as it is; "
+                            f"run {next_free_session(study, paths.subject)} instead")
+    if status == "interrupted":
+        raise SessionExists(paths, status, f"{where} was interrupted and can be resumed")
+    for folder in (study.dir, study.dir / paths.subject, paths.dir, paths.telemetry_dir):
+        ensure_dir(folder)
+        os.chmod(folder, DIR_MODE)
+    return paths
+
+
+def write_session_info(paths: SessionPaths, info: dict[str, Any]) -> None:
+    """session.json, atomically (provenance, order, seeds, status)."""
+    atomic_write_json(paths.session_json, info)
+
+
+def read_session_info(paths: SessionPaths) -> dict[str, Any]:
+    """session.json, with `status` taken from the journal (the source of truth) when there is one."""
+    info = read_json(paths.session_json)
+    if paths.journal.exists():
+        info["status"] = session_status(paths)
+    return info
+
+
+def update_participants(study: StudyPaths) -> None:
+    """Rewrite participants.tsv (and its .json column descriptions) from the session folders."""
+    rows: dict[str, dict[str, Any]] = {}
+    for paths in study.sessions():
+        info = read_json(paths.session_json)
+        row = rows.setdefault(paths.subject, {"participant_id": paths.subject, "sessions": 0,
+                                              "sessions_completed": 0, "simulated": False, "pilot": False})
+        row["sessions"] += 1
+        row["sessions_completed"] += session_status(paths) == "completed"
+        row["simulated"] |= bool(info.get("simulated_handwheel") or info.get("simulated_participant")
+                                 or info.get("simulated"))
+        row["pilot"] |= bool(info.get("pilot"))
+    atomic_write_tsv(study.participants_tsv, PARTICIPANT_COLUMNS, list(rows.values()))
+    atomic_write_json(study.participants_json, PARTICIPANT_DESCRIPTIONS)
+
+
+# ---------------------------------------------------------------------------------------------
+# Readers for the analysis
+
+
+def iter_sessions(study_dir: Path) -> Iterator[SessionPaths]:
+    """Every session of a study folder (those with a session.json), in subject then session order."""
+    study_dir = Path(study_dir)
+    if not study_dir.is_dir():
+        raise StudyError(f"the study folder {study_dir} does not exist")
+    return StudyPaths(study_dir).sessions()
+
+
+def _read_all(study_dir: Path, table: str, columns: list[str]):
+    import pandas as pd
+
+    frames = []
+    for paths in iter_sessions(study_dir):
+        path = getattr(paths, table)
+        if path.exists():
+            frames.append(read_tsv(path))
+    if not frames:
+        return pd.DataFrame(columns=columns)
+    return pd.concat(frames, ignore_index=True)
+
+
+def read_ratings(study_dir: Path):
+    """Every session's ratings.tsv concatenated (long format, one row per rating)."""
+    return _read_all(study_dir, "ratings_tsv", RATING_COLUMNS)
+
+
+def read_trials(study_dir: Path):
+    """Every session's trials.tsv concatenated (one row per trial attempt)."""
+    return _read_all(study_dir, "trials_tsv", TRIAL_COLUMNS)
+
+
+def read_telemetry(path: Path):
+    """One trial's telemetry file as a DataFrame; its metadata (session, trial, simulated) in `.attrs`."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = Path(path)
+    try:
+        table = pq.read_table(path)
+    except FileNotFoundError:
+        raise StudyError(f"the telemetry file {path} does not exist") from None
+    except (OSError, pa.ArrowException) as exc:
+        raise StudyError(f"the telemetry file {path} cannot be read ({exc})") from None
+    frame = table.to_pandas()
+    raw = (table.schema.metadata or {}).get(b"steerfeel")
+    frame.attrs["metadata"] = json.loads(raw) if raw else {}
+    return frame
