@@ -12,6 +12,7 @@ import os
 import re
 import tempfile
 from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -152,22 +153,48 @@ def ensure_dir(path: Path) -> Path:
     return path
 
 
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write a whole file atomically: temporary file in the same folder, fsync, rename, fsync dir."""
+@contextmanager
+def atomic_path(path: Path, *, overwrite: bool = True) -> Iterator[Path]:
+    """A temporary file beside `path` to write; on success it is fsynced and renamed into place.
+
+    If the body raises, the temporary file is removed and `path` is untouched. With
+    overwrite=False an existing `path` is refused (FileExistsError), atomically (link, not rename).
+    """
+    path = Path(path)
     ensure_dir(path.parent)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp = Path(name)
     try:
-        os.fchmod(fd, FILE_MODE)
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
+        os.chmod(tmp, FILE_MODE)
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.chmod(tmp, FILE_MODE)  # a writer may have replaced the file
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            os.link(tmp, path)
             os.unlink(tmp)
-        raise
+    finally:
+        if tmp.exists():
+            tmp.unlink()
     fsync_dir(path.parent)
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    """Write a whole file atomically: temporary file in the same folder, fsync, rename, fsync dir."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """A text file (UTF-8), atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def fsync_dir(path: Path) -> None:

@@ -186,3 +186,17 @@ def test_sessions_are_listed_in_order(tmp_path):
         _finish(create_session(study, subject, session))
     listed = [(p.subject, p.session) for p in StudyPaths(study.dir).sessions()]
     assert listed == [("sub-01", "ses-01"), ("sub-01", "ses-02"), ("sub-02", "ses-01")]
+
+
+def test_atomic_path_can_refuse_to_overwrite(tmp_path):
+    path = tmp_path / "f.bin"
+    store.atomic_write_bytes(path, b"first")
+    with pytest.raises(FileExistsError):
+        with store.atomic_path(path, overwrite=False) as tmp:
+            tmp.write_bytes(b"second")
+    assert path.read_bytes() == b"first" and sorted(p.name for p in tmp_path.iterdir()) == ["f.bin"]
+    with pytest.raises(RuntimeError):
+        with store.atomic_path(tmp_path / "g.bin") as tmp:
+            tmp.write_bytes(b"half")
+            raise RuntimeError("crash mid-write")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.bin"]
