@@ -1,0 +1,134 @@
+"""Friedman's rank test for k related samples, with the tie correction, an exact or Monte-Carlo
+permutation p, and Kendall's W.
+
+Under H0 each subject's ranks are equally likely in any order. The statistic is a function of the
+column rank sums, so the exact distribution is built by convolution over subjects of the
+distribution of those sums (doubled midranks keep it in integers), as long as that grid is small.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from scipy.stats import chi2 as chi2_dist
+from scipy.stats import rankdata
+
+from analysis.stats.wide import signif, tie_sum, to_wide
+from study.errors import StudyError
+
+# Work budget of the exact convolution (grid cells x arrangements x subjects) and its grid size.
+EXACT_BUDGET = 2e8
+EXACT_GRID = 4e6
+DEFAULT_RESAMPLES = 10_000
+CHUNK = 2_000_000  # values per Monte-Carlo block, to bound memory
+
+
+def doubled_ranks(x: np.ndarray) -> np.ndarray:
+    """2 x the within-row midranks (integers), for a (..., n, k) array."""
+    return np.rint(2 * rankdata(signif(x), axis=-1)).astype(np.int64)
+
+
+def statistic(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Tie-corrected Friedman chi-square (R's formula) and sum of squared doubled rank sums, batched."""
+    x = np.asarray(x, dtype=float)
+    n, k = x.shape[-2], x.shape[-1]
+    r2 = doubled_ranks(x)
+    sums2 = r2.sum(axis=-2)  # (..., k) doubled rank sums
+    t_sum = tie_sum(r2).sum(axis=-1)
+    centred = sums2 / 2.0 - n * (k + 1) / 2.0
+    denom = n * k * (k + 1) - t_sum / (k - 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        chi2 = np.where(denom > 0, 12.0 * (centred**2).sum(axis=-1) / denom, np.nan)
+    return chi2, (sums2**2).sum(axis=-1)
+
+
+def _exact_cost(n: int, k: int) -> tuple[float, float]:
+    width = n * (2 * k - 2) + 1
+    grid = float(width) ** (k - 1)
+    return grid * math.factorial(k) * n, grid
+
+
+def exact_feasible(n: int, k: int) -> bool:
+    """Whether the exact convolution fits the work and memory budget."""
+    work, grid = _exact_cost(n, k)
+    return work <= EXACT_BUDGET and grid <= EXACT_GRID
+
+
+def exact_p(r2: np.ndarray, t_obs: int) -> float:
+    """P(T >= t_obs) over all within-subject rearrangements of the doubled ranks r2 (n, k)."""
+    n, k = r2.shape
+    width = n * (2 * k - 2) + 1
+    dist = np.zeros((width,) * (k - 1))
+    dist[(0,) * (k - 1)] = 1.0
+    for row in r2:
+        arrangements = sorted(set(itertools.permutations(row.tolist())))
+        new = np.zeros_like(dist)
+        for arr in arrangements:
+            offs = [v - 2 for v in arr[:-1]]
+            dst = tuple(slice(o, width) for o in offs)
+            src = tuple(slice(0, width - o) for o in offs)
+            new[dst] += dist[src]
+        dist = new / len(arrangements)
+    grids = np.meshgrid(*[np.arange(width) + 2 * n] * (k - 1), indexing="ij", sparse=True)
+    total = n * k * (k + 1)
+    last = total - sum(grids)
+    t = sum(g.astype(np.int64) ** 2 for g in grids) + last.astype(np.int64) ** 2
+    return float(min(1.0, dist[t >= t_obs].sum()))
+
+
+def monte_carlo_p(r2: np.ndarray, t_obs: int, resamples: int, seed: int) -> float:
+    """(1 + #{T* >= t_obs}) / (1 + B) over B seeded random within-subject rearrangements."""
+    n, k = r2.shape
+    rng = np.random.default_rng(seed)
+    perms = np.array(list(itertools.permutations(range(k)))) if k <= 6 else None
+    hits, done = 0, 0
+    block = max(1, int(CHUNK // (n * k)))
+    rows = np.arange(n)[None, :, None]
+    while done < resamples:
+        b = min(block, resamples - done)
+        if perms is not None:
+            order = perms[rng.integers(len(perms), size=(b, n))]
+        else:
+            order = np.argsort(rng.random((b, n, k)), axis=-1)
+        sums2 = r2[rows, order].sum(axis=1)
+        hits += int(((sums2**2).sum(axis=1) >= t_obs).sum())
+        done += b
+    return (1 + hits) / (1 + resamples)
+
+
+def friedman_wide(x: np.ndarray, *, exact: bool = True, resamples: int = DEFAULT_RESAMPLES,
+                  seed: int = 0) -> dict:
+    """The test on a subjects x conditions matrix; see `friedman`."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 2 or x.shape[0] < 2 or x.shape[1] < 2:
+        raise StudyError("the Friedman test needs at least two subjects and two conditions")
+    n, k = x.shape
+    chi2, t_obs = statistic(x)
+    chi2 = float(chi2)
+    p = float(chi2_dist.sf(chi2, k - 1)) if np.isfinite(chi2) else math.nan
+    row = {"n": n, "k": k, "chi2": chi2, "df": k - 1, "p": p, "p_exact": None, "method": "chi-square",
+           "resamples": None, "kendall_w": chi2 / (n * (k - 1)) if np.isfinite(chi2) else math.nan}
+    if exact:
+        r2 = doubled_ranks(x)
+        if exact_feasible(n, k):
+            row.update(p_exact=exact_p(r2, int(t_obs)), method="exact")
+        else:
+            row.update(p_exact=monte_carlo_p(r2, int(t_obs), resamples, seed), method="monte-carlo",
+                       resamples=resamples)
+    return row
+
+
+def friedman(df, dv: str = "rating", within: str = "condition", subject: str = "participant_id", *,
+             exact: bool = True, order: list[str] | None = None, resamples: int = DEFAULT_RESAMPLES,
+             seed: int = 0):
+    """One row: chi2 (tie-corrected), df, p (chi-square), p_exact (exact or Monte-Carlo), kendall_w, n.
+
+    `method` says how p_exact was obtained: 'exact' (complete enumeration), 'monte-carlo' (with
+    `resamples` seeded rearrangements) or 'chi-square' (exact=False; p_exact is then missing).
+    """
+    import pandas as pd
+
+    wide = to_wide(df, dv, within, subject, order)
+    return pd.DataFrame([friedman_wide(wide.values, exact=exact, resamples=resamples, seed=seed)])
