@@ -14,6 +14,7 @@ import fcntl
 import json
 import math
 import os
+import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -129,10 +130,10 @@ class Journal:
     `Journal.open_for_resume`.
     """
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, *, wait_s: float = 0.0) -> None:
         self.path = Path(path)
         existed = self.path.exists()
-        state = self._open()
+        state = self._open(wait_s)
         if state.unterminated or state.unacknowledged:
             self.close()
             raise StudyError(
@@ -142,29 +143,34 @@ class Journal:
         if not existed:
             fsync_dir(self.path.parent)
 
-    def _open(self) -> JournalRead:
-        """Open for append, take the lock, then read what is there (under the lock)."""
+    def _open(self, wait_s: float = 0.0) -> JournalRead:
+        """Open for append, take the lock (waiting up to wait_s), then read what is there."""
         self._fd: int | None = None
         fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT | os.O_CLOEXEC, FILE_MODE)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            os.close(fd)
-            raise StudyError(f"journal {self.path} is open in another running session") from None
+        deadline = time.monotonic() + wait_s
+        while True:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() >= deadline:
+                    os.close(fd)
+                    raise StudyError(f"journal {self.path} is open in another running session") from None
+                time.sleep(0.02)
         self._fd = fd
         state = read_journal(self.path)
         self._seq = state.last_seq
         return state
 
     @classmethod
-    def open_for_resume(cls, path: Path) -> Journal:
+    def open_for_resume(cls, path: Path, *, wait_s: float = 0.0) -> Journal:
         """Open an existing journal, recovering from partial or corrupt lines without rewriting any."""
         path = Path(path)
         if not path.exists():
             raise StudyError(f"journal {path} does not exist, so there is nothing to resume")
         self = cls.__new__(cls)
         self.path = path
-        state = self._open()
+        state = self._open(wait_s)
         try:
             if state.unterminated or state.unacknowledged:
                 self._recover(state)
