@@ -160,6 +160,7 @@ def check_ratings(df, *, scale: tuple[float, float] | None = None, conditions: l
     cond_order = _order(list(dict.fromkeys(t["condition"])), conditions, "condition", problems)
     fact_order = _order(list(dict.fromkeys(t["factor"])), factors, "factor", problems)
     participants = list(dict.fromkeys(t["participant_id"]))
+    designed = set(zip(t["factor"], t["condition"]))  # (factor, condition) with any row, valid or not
     why: dict[tuple[str, str, str], str] = {}  # cell -> why it is missing
 
     for pos, p, c, f in t.loc[t["rating"].isna(), ["_pos", *KEYS]].itertuples(index=False):
@@ -193,7 +194,7 @@ def check_ratings(df, *, scale: tuple[float, float] | None = None, conditions: l
     present = set(map(tuple, t[KEYS].itertuples(index=False)))
     excluded: list[dict] = []
     for f in fact_order:
-        conds_f = [c for c in cond_order if (t["factor"].eq(f) & t["condition"].eq(c)).any()]
+        conds_f = [c for c in cond_order if (f, c) in designed]
         for c in cond_order:
             if c not in conds_f:
                 problems.append(f"The factor {f} has no ratings for {c}; {f} is analysed without {c}.")
