@@ -13,32 +13,36 @@ wheel exactly when it can.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
+from typing import ClassVar
 
 from conditions.errors import ParameterError
+from conditions.fields import check_fields, from_mapping, num
 
 
 @dataclass(frozen=True, slots=True)
 class HandwheelParams:
     """Physical handwheel parameters (paper section 5.1 where stated)."""
 
-    inertia: float = 0.019  # J_h [kg m^2], paper
-    damping: float = 0.368  # b_h [N m s/rad], paper
-    coulomb: float = 0.05  # kinetic Coulomb friction [N m]; not stated in the paper
-    stiction: float = 0.06  # break-away torque [N m], >= coulomb; not stated in the paper
+    PATH: ClassVar[str] = "plant.handwheel"
+
+    inertia: float = num(0.019, gt=0, unit="kg m^2", source="paper (J_h)")
+    damping: float = num(0.368, ge=0, unit="N m s/rad", source="paper (b_h)")
+    coulomb: float = num(0.05, ge=0, unit="N m", source="assumed (not stated)")  # kinetic friction
+    stiction: float = num(0.06, ge=0, unit="N m", source="assumed (not stated)")  # break-away, >= coulomb
 
     def __post_init__(self) -> None:
-        for name in ("inertia",):
-            if not getattr(self, name) > 0:
-                raise ParameterError(f"handwheel.{name} must be positive, got {getattr(self, name)!r}")
-        for name in ("damping", "coulomb", "stiction"):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise ParameterError(f"handwheel.{name} must be a finite number >= 0, got {value!r}")
+        check_fields(self)
         if self.stiction < self.coulomb:
             raise ParameterError(
-                f"handwheel.stiction ({self.stiction}) must be at least handwheel.coulomb ({self.coulomb})"
+                f"{self.PATH}.stiction ({self.stiction:g}) must be at least {self.PATH}.coulomb ({self.coulomb:g})"
             )
+
+    @classmethod
+    def from_mapping(cls, mapping: Mapping | None) -> "HandwheelParams":
+        """From a `[plant.handwheel]` table; unknown keys and bad values name the field."""
+        return from_mapping(cls, mapping)
 
 
 def handwheel_step(

@@ -1,0 +1,58 @@
+"""The measured-current-based law (paper eqs. 6-10), the method under study.
+
+    tau_assist = sign(theta)*K_a*theta^2 - sat(omega/w_s)*K_v*V_v            (eq. 7, odd in theta)
+    tau_motor  = -G_feel*(K_t*i - tau_assist) - K_fc*theta + tau_ll          (eqs. 6, 8, 9)
+The paper's feedback is the reaction the driver feels; the handwheel motor applies its negative
+(centring torque is negative for a positive angle), so the free-control term -K_fc*theta centres.
+V_v is in km/h and K_v in N m per km/h: the paper's K_v = 3 is read as 3 mN m/(km/h) (0.18 N m
+of speed-scaled friction at 60 km/h; read literally, 180 N m). sat() is the saturated sign.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import ClassVar
+
+from conditions.fields import check_fields, flag, num
+from conditions.laws.base import LawBase, saturated_sign
+
+
+@dataclass(frozen=True, slots=True)
+class CurrentBasedParams:
+    PATH: ClassVar[str] = "conditions.current_based"
+
+    g_feel: float = num(1.0, ge=0, unit="1", source="paper (G_feel)")
+    kt: float = num(0.581, gt=0, unit="N m/A", source="paper (K_t)")
+    ka: float = num(0.3, ge=0, unit="N m/rad^2", source="paper (K_a)")
+    kv: float = num(0.003, ge=0, unit="N m/(km/h)", source="paper K_v = 3, read in mN m/(km/h)")
+    kfc: float = num(0.02, ge=0, unit="N m/rad", source="paper (K_fc)")
+    friction_band: float = num(0.05, gt=0, unit="rad/s", source="assumed: saturated sign, stable at 1 ms")
+    assist: bool = flag(True, source="paper: off for Figs. 9-10")
+    walls: bool = flag(True, source="paper eq. (9)")
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+
+class CurrentBasedLaw(LawBase):
+    """Feel from the measured roadwheel-motor current, with assist, free control and walls."""
+
+    __slots__ = ("_g", "_kt", "_ka", "_kv", "_kfc", "_band", "_assist")
+    id = "current_based"
+    Params = CurrentBasedParams
+
+    def __init__(self, params: CurrentBasedParams | None = None, walls=None) -> None:
+        super().__init__(params, walls)
+        p = self.params
+        self._g, self._kt, self._ka, self._kv, self._kfc = p.g_feel, p.kt, p.ka, p.kv, p.kfc
+        self._band, self._assist = p.friction_band, p.assist
+
+    def assist_torque(self, theta: float, omega: float, speed: float) -> float:
+        """tau_assist of eq. (7) [N m], with sign(theta)*theta^2 and the saturated sign of omega."""
+        if not self._assist:
+            return 0.0
+        return self._ka * theta * abs(theta) - saturated_sign(omega, self._band) * self._kv * speed * 3.6
+
+    def _torque(self, theta: float, omega: float, current: float, speed: float) -> float:
+        tau = -self._g * (self._kt * current - self.assist_torque(theta, omega, speed)) - self._kfc * theta
+        return tau + self._wall(theta, omega) if self.walls is not None else tau

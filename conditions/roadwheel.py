@@ -1,0 +1,95 @@
+"""The simulated roadwheel side of the steer-by-wire system, referred to the pinion.
+
+Per tick (dt): the single-track vehicle gives the aligning moment for the current steer angle;
+the PD controller drives the roadwheel towards the handwheel angle (saturated at the actuator
+limit); eq. (2) advances the roadwheel with stick/slip friction; eq. (5) gives the motor current,
+which the current-sensor model samples:
+    tau_RW = sat(Kp*(theta_hw - theta_p) + Kd*(omega_hw - omega_p), +-tau_max)
+    J_r*dw_p/dt = tau_RW - b_r*w_p - tau_fr - tau_a,   tau_a = (t_p + t_c)*F_yf / N
+    i = tau_RW / (Kt_out * eta)
+theta_p = N * delta is the roadwheel angle referred to the pinion; `theta_rw` reports delta.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from conditions.handwheel import HandwheelParams, handwheel_step
+from conditions.params import PlantParams
+from conditions.sensor import CurrentSensor
+from conditions.vehicle import SingleTrackVehicle
+
+
+@dataclass(frozen=True, slots=True)
+class RoadwheelOutput:
+    """One tick of the roadwheel side (SI units, +CCW; torques referred to the pinion)."""
+
+    theta_rw: float  # roadwheel steer angle delta [rad]
+    omega_rw: float  # its rate [rad/s]
+    tau_rw_motor: float  # RW actuator torque [N m at the pinion]
+    aligning_torque: float  # tyre aligning torque [N m at the pinion]
+    current: float  # RW motor current, eq. (5) [A]
+    current_measured: float  # the current sensor's reading [A]
+    lateral_accel: float  # vehicle lateral acceleration [m/s^2]
+    yaw_rate: float  # [rad/s]
+    position_error: float  # theta_hw - N*delta before the step [rad, handwheel frame]
+
+
+class RoadwheelPlant:
+    """Roadwheel, PD position controller, vehicle and tyres, RW motor current and its sensor."""
+
+    __slots__ = (
+        "params", "dt", "ratio", "kp", "kd", "tau_max", "inv_kt_eta", "contact", "rw",
+        "vehicle", "sensor", "theta_p", "omega_p", "tau_rw", "tau_a", "current",
+        "current_measured", "error",
+    )
+
+    def __init__(self, params: PlantParams) -> None:
+        self.params = params
+        rw = params.roadwheel
+        self.dt = params.dt
+        self.ratio = rw.steering_ratio
+        self.kp, self.kd, self.tau_max = rw.kp, rw.kd, rw.torque_limit
+        self.inv_kt_eta = 1.0 / (params.motor.kt_output * params.motor.efficiency)
+        self.contact = params.vehicle.tyre_contact
+        self.rw = HandwheelParams(rw.inertia, rw.damping, rw.coulomb, rw.stiction)
+        self.vehicle = SingleTrackVehicle(params.vehicle)
+        self.sensor = CurrentSensor(params.sensor, params.dt)
+        self.reset()
+
+    def reset(self) -> None:
+        """Roadwheel straight ahead and at rest, vehicle going straight, sensor restarted."""
+        self.theta_p = self.omega_p = 0.0
+        self.tau_rw = self.tau_a = self.current = self.current_measured = self.error = 0.0
+        self.vehicle.reset()
+        self.sensor.reset()
+
+    def advance(self, theta_hw: float, omega_hw: float) -> float:
+        """Advance one dt following the handwheel; returns the measured current [A] (fast path)."""
+        dt = self.dt
+        tau_a = self.vehicle.step(self.theta_p / self.ratio, dt) / self.ratio if self.contact else 0.0
+        err = theta_hw - self.theta_p
+        tau = self.kp * err + self.kd * (omega_hw - self.omega_p)
+        if tau > self.tau_max:
+            tau = self.tau_max
+        elif tau < -self.tau_max:
+            tau = -self.tau_max
+        self.theta_p, self.omega_p = handwheel_step(self.rw, self.theta_p, self.omega_p, tau - tau_a, dt)
+        self.error, self.tau_rw, self.tau_a = err, tau, tau_a
+        self.current = tau * self.inv_kt_eta
+        self.current_measured = self.sensor.measure(self.current)
+        return self.current_measured
+
+    def output(self) -> RoadwheelOutput:
+        """The state after the last step as a RoadwheelOutput."""
+        v, n = self.vehicle, self.ratio
+        return RoadwheelOutput(
+            self.theta_p / n, self.omega_p / n, self.tau_rw, self.tau_a, self.current,
+            self.current_measured, v.lateral_accel if self.contact else 0.0, v.r if self.contact else 0.0,
+            self.error,
+        )
+
+    def step(self, theta_hw: float, omega_hw: float) -> RoadwheelOutput:
+        """Advance one dt following the handwheel (theta_hw [rad], omega_hw [rad/s])."""
+        self.advance(theta_hw, omega_hw)
+        return self.output()

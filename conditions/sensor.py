@@ -1,0 +1,53 @@
+"""The roadwheel-motor current sensor: offset, white noise, first-order low-pass, range, ADC steps.
+
+    measured = q(clip(lowpass(i + offset + noise), +-range)),   q(x) = resolution * round(x / resolution)
+The noise is drawn in blocks from a numpy Generator seeded from the parameters, so a run is
+reproducible and the per-tick cost is one list lookup.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from conditions.params import SensorParams
+
+_BLOCK = 4096
+
+
+class CurrentSensor:
+    """A stateful sensor sampled once per tick; `reset()` restarts its filter and noise stream."""
+
+    __slots__ = ("p", "_alpha", "_y", "_rng", "_noise", "_k")
+
+    def __init__(self, p: SensorParams, dt: float) -> None:
+        self.p = p
+        self._alpha = 1.0 - math.exp(-2.0 * math.pi * p.cutoff_hz * dt) if p.cutoff_hz > 0 else 1.0
+        self.reset()
+
+    def reset(self) -> None:
+        """Filter at zero, noise stream back to its start."""
+        self._y = 0.0
+        self._rng = np.random.default_rng(self.p.seed)
+        self._noise: list[float] = []
+        self._k = 0
+
+    def _next_noise(self) -> float:
+        if self._k >= len(self._noise):
+            self._noise = (self.p.noise_a * self._rng.standard_normal(_BLOCK)).tolist()
+            self._k = 0
+        n = self._noise[self._k]
+        self._k += 1
+        return n
+
+    def measure(self, current: float) -> float:
+        """One sample of the sensor for the true current [A]."""
+        p = self.p
+        if not p.enabled:
+            return current
+        x = current + p.offset_a + (self._next_noise() if p.noise_a > 0.0 else 0.0)
+        self._y += self._alpha * (x - self._y)
+        y = max(-p.range_a, min(p.range_a, self._y))
+        res = p.resolution_a
+        return res * round(y / res) if res > 0.0 else y
