@@ -254,8 +254,8 @@ TRIAL_COLUMNS = [
     "lateness_p99_us", "summary", "simulated",
 ]  # fmt: skip
 RATING_COLUMNS = [
-    "participant_id", "session", "condition", "code", "factor", "rating", "scale_min", "scale_max",
-    "prompt_started", "answered", "changes", "simulated",
+    "participant_id", "session", "condition", "code", "block", "factor", "rating", "scale_min",
+    "scale_max", "prompt_started", "answered", "changes", "simulated",
 ]  # fmt: skip
 PARTICIPANT_COLUMNS = ["participant_id", "sessions", "sessions_completed", "simulated", "pilot"]
 PARTICIPANT_DESCRIPTIONS = {
