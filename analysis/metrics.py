@@ -166,7 +166,8 @@ def tracking_error(theta: np.ndarray, theta_rw: np.ndarray) -> tuple[float, floa
     return float(np.max(np.abs(e))), float(np.sqrt(np.mean(e * e)))
 
 
-def _side(target: dict, theta: np.ndarray) -> float:
+def trial_side(target: dict, theta: np.ndarray) -> float:
+    """The lock side of a trial: +1 left (counter-clockwise), -1 right; from its target, else the data."""
     side = target.get("side")
     if isinstance(side, str):
         return {"left": 1.0, "ccw": 1.0, "right": -1.0, "cw": -1.0}.get(side.lower(), math.nan)
@@ -201,7 +202,7 @@ def trial_metrics(trial_type: str, telemetry: Any, target: dict, lock_angle: flo
         if start < t.size - 1:
             row.update(return_metrics(t[start:], theta[start:]))
     elif trial_type == "lock" and lock_angle:
-        side = _side(target, theta)
+        side = trial_side(target, theta)
         if side == side:
             row.update(lock_metrics(t, theta, tau, lock_angle, side))
     elif trial_type == "sweep":
@@ -212,11 +213,16 @@ def trial_metrics(trial_type: str, telemetry: Any, target: dict, lock_angle: flo
     return row
 
 
-def metrics_table(data: Any, progress: Any = None):
-    """One row per completed trial (the last completed attempt) with its metrics, as a DataFrame."""
+def metrics_table(data: Any, on_trial: Any = None):
+    """One row per completed trial (the last completed attempt) with its metrics, as a DataFrame.
+
+    `on_trial(record, telemetry, values)` is called for each trial read (the figures use it, so each
+    telemetry file is read once).
+    """
     import pandas as pd
 
-    from analysis.tidy import read_telemetry, target_of
+    from analysis.tidy import target_of
+    from study.store import read_telemetry
 
     trials = data.trials
     keys = ["participant_id", "session", "condition", "trial_id", "trial_type", "attempt"]
@@ -234,8 +240,8 @@ def metrics_table(data: Any, progress: Any = None):
         telemetry = read_telemetry(path)
         values = trial_metrics(str(rec.get("trial_type")), telemetry, target_of(rec.get("target")), data.lock_angle)
         rows.append({**{k: rec.get(k) for k in keys}, **values})
-        if progress:
-            progress()
+        if on_trial:
+            on_trial(rec, telemetry, values)
     out = pd.DataFrame(rows, columns=columns)
     order = {c: i for i, c in enumerate(data.conditions)}
     out["_c"] = out["condition"].map(order)
@@ -254,7 +260,7 @@ def metric_cells(metrics):
     long = metrics.melt(id_vars=["participant_id", "condition", "trial_type", "frequency_hz"],
                         value_vars=METRIC_COLUMNS, var_name="metric", value_name="value").dropna(subset=["value"])
     sweep = long["metric"].isin(SWEEP_METRICS) & long["frequency_hz"].notna()
-    long.loc[sweep, "metric"] = long.loc[sweep, "metric"] + "@" + long.loc[sweep, "frequency_hz"].map("{:g}Hz".format)
+    long.loc[sweep, "metric"] = [f"{m}@{f:g}Hz" for m, f in zip(long.loc[sweep, "metric"], long.loc[sweep, "frequency_hz"])]
     return long.groupby(["participant_id", "condition", "metric"], sort=False, as_index=False)["value"].mean()
 
 

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from study.store import StudyPaths, atomic_write_json, atomic_write_tsv, ensure_dir
+from study.store import (RATING_COLUMNS, TRIAL_COLUMNS, StudyPaths, atomic_path, atomic_write_json,
+                         atomic_write_tsv, ensure_dir)
 
 CONDITIONS = ("spring", "torque_map", "current_based")
 FACTORS = ("realism", "returnability", "stability", "hard_contact")
@@ -32,15 +33,6 @@ LOOP_PHASE = {"spring": 0.35, "torque_map": 0.6, "current_based": 0.2}  # rad
 WALL_STIFFNESS = {"spring": 5.0, "torque_map": 15.0, "current_based": 60.0}  # N m/rad
 LOCK_ANGLE = 2.0 * math.pi / 3.0  # rad, each side
 RATE_HZ = 1000.0
-TELEMETRY_COLUMNS = (
-    "t theta omega tau_cmd tau_law current_rw current_measured theta_rw aligning_torque "
-    "faults lateness_us compute_us target tau_hand"
-).split()
-TRIAL_COLUMNS = (
-    "participant_id session condition code block trial_id trial_type target attempt status "
-    "telemetry n_samples simulated"
-).split()
-RATING_COLUMNS = "participant_id session condition code factor rating scale_min scale_max simulated".split()
 
 
 @dataclass(frozen=True)
@@ -134,13 +126,13 @@ def _write_parquet(path: Path, columns: dict[str, np.ndarray], metadata: dict) -
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    table = pa.table(columns).replace_schema_metadata({"study": json.dumps(metadata)})
-    ensure_dir(path.parent)
-    pq.write_table(table, path)
+    table = pa.table(columns).replace_schema_metadata({"steerfeel": json.dumps(metadata)})
+    with atomic_path(path, overwrite=False) as tmp:
+        pq.write_table(table, tmp)
 
 
 def _rating(condition: str, factor: str, offset: float, rng: np.random.Generator) -> int:
-    value = MEAN_RATING.get(condition, {}).get(factor, 5.0) + offset + rng.normal(0.0, 0.7)
+    value = MEAN_RATING.get(condition, {}).get(factor, 5.0) + offset + rng.normal(0.0, 1.2)
     return int(min(10, max(1, round(value))))
 
 
@@ -159,8 +151,9 @@ def make_study(dir: Path, *, subjects: int = 6, seed: int = 0, sweep_hz: tuple[f
     config = {
         "study": {"name": "synthetic", "seed": seed},
         "conditions": {"ids": list(conditions), "codes": list(CODES[: len(conditions)])},
-        "lock": {"range_deg": math.degrees(LOCK_ANGLE)},
-        "ratings": {"scale": {"min": 1, "max": 10}, "factors": [{"id": f} for f in factors]},
+        "lock": {"lock_angle_deg": math.degrees(LOCK_ANGLE)},
+        "ratings": {"scale_min": 1, "scale_max": 10, "factors": [{"id": f, "label": f.replace("_", " ").capitalize()}
+                                                                 for f in factors]},
         "trials": {"sweep": {"frequencies_hz": list(sweep_hz)}},
     }
     participants = []

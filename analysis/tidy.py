@@ -30,6 +30,7 @@ class StudyData:
     scale: tuple[float, float] | None
     lock_angle: float | None  # rad, each side, from the configuration snapshot
     problems: list[str] = field(default_factory=list)
+    labels: dict[str, str] = field(default_factory=dict)  # factor id -> label from the configuration
 
     @property
     def simulated(self) -> bool:
@@ -37,12 +38,12 @@ class StudyData:
         if any(s.get("simulated") for s in self.sessions):
             return True
         for table in (self.ratings, self.trials):
-            if "simulated" in table and table["simulated"].map(_truthy).any():
+            if "simulated" in table and table["simulated"].map(truthy).any():
                 return True
         return False
 
 
-def _truthy(value: Any) -> bool:
+def truthy(value: Any) -> bool:
     if isinstance(value, str):
         return value.strip().lower() in {"true", "1", "yes"}
     return bool(value) and value == value
@@ -99,6 +100,13 @@ def study_order(config: dict) -> tuple[list[str], list[str]]:
     return cond_ids, factor_ids
 
 
+def factor_labels(config: dict) -> dict[str, str]:
+    """Factor id -> the label the configuration gives it."""
+    ratings = config.get("ratings", {})
+    factors = ratings.get("factors", []) if isinstance(ratings, dict) else []
+    return {str(f["id"]): str(f["label"]) for f in factors if isinstance(f, dict) and "id" in f and f.get("label")}
+
+
 def config_scale(config: dict) -> tuple[float, float] | None:
     """The rating scale (min, max) from the configuration, when stated."""
     ratings = config.get("ratings", {})
@@ -117,14 +125,13 @@ def config_scale(config: dict) -> tuple[float, float] | None:
 
 
 def config_lock_angle(config: dict) -> float | None:
-    """The lock angle each side in rad, from `lock.range_deg` / `lock.angle_deg` / `lock.range_rad`."""
+    """The lock angle each side in rad, from the [lock] table (`lock_angle_deg` or `lock_angle` in rad)."""
     import math
 
     lock = config.get("lock", {})
     if not isinstance(lock, dict):
         return None
-    for key, to_rad in (("range_deg", math.radians), ("angle_deg", math.radians), ("lock_deg", math.radians),
-                        ("range_rad", float), ("angle_rad", float)):
+    for key, to_rad in (("lock_angle_deg", math.radians), ("lock_angle", float)):
         value = lock.get(key)
         if isinstance(value, (int, float)) and value > 0:
             return float(to_rad(value))
@@ -147,8 +154,8 @@ def _session_simulated(info: dict) -> bool:
     nested = info.get("provenance")
     if isinstance(nested, dict):
         flags += [nested.get(k) for k in ("simulated", "simulated_handwheel", "simulated_participant")]
-    return any(_truthy(f) for f in flags if f is not None and not isinstance(f, dict)) or any(
-        isinstance(f, dict) and any(_truthy(v) for v in f.values()) for f in flags
+    return any(truthy(f) for f in flags if f is not None and not isinstance(f, dict)) or any(
+        isinstance(f, dict) and any(truthy(v) for v in f.values()) for f in flags
     )
 
 
@@ -156,7 +163,7 @@ def load_study(study_dir: Path) -> StudyData:
     """Read every session of a study folder; a folder without sessions is a StudyError."""
     import pandas as pd
 
-    from study.store import StudyPaths, read_json
+    from study.store import StudyPaths, read_session_info
 
     study_dir = Path(study_dir)
     if not study_dir.is_dir():
@@ -168,14 +175,16 @@ def load_study(study_dir: Path) -> StudyData:
     cond_order: list[str] = []
     factor_order: list[str] = []
     scale = lock_angle = None
+    labels: dict[str, str] = {}
     for paths in all_paths:
-        info = read_json(paths.session_json)
+        info = read_session_info(paths)
         config = config_snapshot(info)
         c_ids, f_ids = study_order(config)
         cond_order = cond_order or c_ids
         factor_order = factor_order or f_ids
         scale = scale or config_scale(config)
         lock_angle = lock_angle or config_lock_angle(config)
+        labels = labels or factor_labels(config)
         sessions.append({"participant_id": paths.subject, "session": paths.session,
                          "status": info.get("status", "unknown"), "simulated": _session_simulated(info),
                          "provenance": provenance(info)})
@@ -203,25 +212,7 @@ def load_study(study_dir: Path) -> StudyData:
         found_c += [c for c in dict.fromkeys(trials_df["condition"].dropna().astype(str)) if c not in found_c]
     found_f = list(dict.fromkeys(ratings_df["factor"].dropna().astype(str)))
     return StudyData(study_dir, ratings_df, trials_df, sessions, ordered(cond_order, found_c),
-                     ordered(factor_order, found_f), scale, lock_angle, problems)
-
-
-def read_telemetry(path: str | Path):
-    """One trial's telemetry as a DataFrame (via the store's reader when it provides one)."""
-    import pandas as pd
-
-    from study import store
-
-    reader = getattr(store, "read_telemetry", None)
-    path = Path(path)
-    if not path.exists():
-        raise StudyError(f"the telemetry file {path} does not exist")
-    try:
-        if reader is not None:
-            return reader(path)
-        return pd.read_parquet(path)
-    except (OSError, ValueError) as exc:
-        raise StudyError(f"the telemetry file {path} cannot be read ({exc})") from None
+                     ordered(factor_order, found_f), scale, lock_angle, problems, labels)
 
 
 def target_of(value: Any) -> dict:

@@ -1,0 +1,274 @@
+"""The analysis behind `study analyze`: a study folder or a ratings table -> statistics, figures, report.
+
+Outputs go to one folder (by default `<study>/derivatives/analysis/`), never into a subject folder
+and never over raw data; every file is written atomically. The files and every stats.json field
+are described in docs/data-format.md (section Derivatives).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+from study.errors import StudyError
+
+SUBJECT_DIR = re.compile(r"^sub-[A-Za-z0-9]+$")
+NEAR_WALL = math.radians(5.0)  # the wall-contact figure shows the last 5 degrees before the lock and beyond
+EVALUATION = "evaluation_chart"
+
+
+@dataclass
+class AnalysisResult:
+    """Where the outputs went and what the statistics found."""
+
+    out: Path
+    files: list[str]
+    summary: dict
+    simulated: bool
+    report: Path = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.report = self.out / "report.html"
+
+
+def plain(value: Any) -> Any:
+    """JSON-safe copy: numpy scalars to Python, NaN and infinities to None."""
+    if isinstance(value, dict):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def _is_study(path: Path) -> bool:
+    return (path / "dataset_description.json").exists() or any(
+        p.is_dir() and SUBJECT_DIR.match(p.name) for p in path.iterdir())
+
+
+def check_out_dir(out: Path, protected: list[Path]) -> Path:
+    """The output folder, refused when it is raw data: a study folder itself or inside a subject's folder."""
+    out = Path(out).expanduser().resolve()
+    if out.exists() and not out.is_dir():
+        raise StudyError(f"the output {out} exists and is not a folder")
+    for here in [out, *out.parents]:
+        if SUBJECT_DIR.match(here.name) and (here.parent / "dataset_description.json").exists():
+            raise StudyError(f"the output {out} is inside the subject folder {here}; choose a folder outside "
+                             "the raw data (the default is <study>/derivatives/analysis)")
+    if out.is_dir() and _is_study(out):
+        raise StudyError(f"the output {out} is a study folder; choose another (the default is "
+                         "<study>/derivatives/analysis)")
+    for p in protected:
+        if p.resolve().parent == out:
+            raise StudyError(f"the output folder {out} holds the input {p.name}; choose another folder")
+    return out
+
+
+def _stats(ratings: Any, scale, conditions, factors, method: str, seed: int):
+    from analysis.ratings import check_ratings
+    from analysis.stats import descriptives_table, summarize
+
+    check = check_ratings(ratings, scale=scale, conditions=conditions or None, factors=factors or None)
+    if len(check.data) == 0:
+        reasons = "; ".join(check.problems[:3] + [f"{e.get('participant_id')}: {e.get('reason')}"
+                                                 for e in check.excluded[:3]])
+        raise StudyError("no complete subject is left to analyse" + (f" ({reasons})" if reasons else ""))
+    summary = summarize(check, method=method, seed=seed)
+    return check, summary, descriptives_table(check)
+
+
+def _apa(summary: dict) -> dict[str, list[str]]:
+    from analysis.report import factor_results
+    from analysis.stats import apa
+
+    alpha = summary.get("alpha") or 0.05
+    return {factor: list(apa(res, alpha=alpha)) for factor, res in factor_results(summary).items()}
+
+
+class _Traces:
+    """Decimated signals of each trial for the figures, collected while the metrics read telemetry."""
+
+    def __init__(self, lock_angle: float | None) -> None:
+        self.lock_angle = lock_angle
+        self.sweeps: list[dict] = []
+        self.returns: list[dict] = []
+        self.walls: list[dict] = []
+
+    def __call__(self, rec: dict, telemetry: Any, values: dict) -> None:
+        import numpy as np
+
+        from analysis.charts import decimate
+        from analysis.metrics import release_index, trial_side
+        from analysis.tidy import target_of
+
+        kind, condition = rec.get("trial_type"), rec.get("condition")
+        t = telemetry["t"].to_numpy(float)
+        theta = telemetry["theta"].to_numpy(float)
+        tau = telemetry["tau_cmd"].to_numpy(float) if "tau_cmd" in telemetry else np.full(t.size, np.nan)
+        if kind == "sweep":
+            th, tq = decimate(theta, tau)
+            self.sweeps.append({"condition": condition, "frequency_hz": values.get("frequency_hz"), "theta": th, "tau": tq})
+        elif kind == "return":
+            start = release_index(telemetry["tau_hand"].to_numpy(float) if "tau_hand" in telemetry else None)
+            if start < t.size - 1 and theta[start] != 0:
+                tt, th = decimate(t[start:] - t[start], theta[start:] / theta[start])
+                self.returns.append({"condition": condition, "t": tt, "theta_norm": th})
+        elif kind == "lock" and self.lock_angle:
+            side = trial_side(target_of(rec.get("target")), theta)
+            depth = side * theta - self.lock_angle
+            near = depth > -NEAR_WALL
+            if near.any():
+                d, w = decimate(depth[near], -side * tau[near])
+                self.walls.append({"condition": condition, "depth": d, "wall_torque": w})
+
+
+def _metric_summary(metrics: Any, conditions: list[str]):
+    """Rows per metric, one column per condition: the mean over subjects of each subject's mean."""
+    from analysis.metrics import metric_cells
+
+    cells = metric_cells(metrics)
+    if cells.empty:
+        return None
+    per_condition = cells.groupby(["metric", "condition"], sort=False)["value"].mean().unstack("condition")
+    per_condition = per_condition.reindex(columns=[c for c in conditions if c in per_condition.columns])
+    return per_condition.reset_index()
+
+
+def _write_tsv(path: Path, df: Any) -> None:
+    from study.store import NA, atomic_write_text
+
+    atomic_write_text(path, df.to_csv(sep="\t", index=False, na_rep=NA, lineterminator="\n"))
+
+
+def _analyse(ratings: Any, out: Path, *, scale, conditions, factors, method: str, seed: int, source: str,
+             title: str, simulated: bool, study: Any = None, echo: Callable[[str], None] = print) -> AnalysisResult:
+    import json
+
+    from analysis import charts
+    from analysis.report import ReportContent, build_report
+    from study import __version__
+    from study.store import atomic_write_bytes, atomic_write_text, ensure_dir
+
+    check, summary, desc = _stats(ratings, scale, conditions, factors, method, seed)
+    summary = plain(summary)
+    if study is not None and study.problems:
+        summary["problems"] = list(study.problems) + list(summary.get("problems") or [])
+    summary["simulated"] = simulated
+    summary["source"] = source
+    ensure_dir(out)
+    files: list[str] = []
+
+    def save(name: str, data: bytes | str) -> None:
+        if isinstance(data, str):
+            atomic_write_text(out / name, data)
+        else:
+            atomic_write_bytes(out / name, data)
+        files.append(name)
+
+    conds, facts = list(check.conditions), list(check.factors)
+    scale_used = scale or _observed_scale(check.data)
+    names = study.labels if study is not None else None
+    fig = charts.evaluation_chart(check.data, conds, facts, scale_used, names)
+    svg = charts.render(fig, "svg").decode("utf-8")
+    save(f"{EVALUATION}.png", charts.render(fig, "png"))
+    save(f"{EVALUATION}.svg", svg)
+    figures = [("Each subject's ratings across conditions, per factor (the thick line is the mean).",
+                "paired_ratings.png", charts.paired_chart(check.data, conds, facts, scale_used, names))]
+    metrics_summary = correlations = None
+    if study is not None:
+        from analysis.metrics import metric_rating_correlations, metrics_table
+
+        traces = _Traces(study.lock_angle)
+        metrics = metrics_table(study, on_trial=traces)
+        _write_tsv(out / "metrics.tsv", metrics)
+        files.append("metrics.tsv")
+        correlations = metric_rating_correlations(metrics, check.data)
+        _write_tsv(out / "metric_rating_correlations.tsv", correlations)
+        files.append("metric_rating_correlations.tsv")
+        metrics_summary = _metric_summary(metrics, conds)
+        if traces.sweeps:
+            figures.append(("Torque-angle loops of the frequency sweeps, per frequency and condition.",
+                            "torque_angle_loops.png", charts.loops_chart(traces.sweeps, conds)))
+        if traces.returns:
+            figures.append(("Return trajectories after release (angle over release angle), per condition.",
+                            "return_trajectories.png", charts.return_chart(traces.returns, conds)))
+        if traces.walls:
+            figures.append(("Wall contact in the lock trials: torque out of the wall against the angle past "
+                            "the lock (dashed).", "wall_contact.png", charts.wall_chart(traces.walls, conds)))
+    rendered = []
+    for caption, name, f in figures:
+        png = charts.render(f, "png")
+        save(name, png)
+        rendered.append((caption, png))
+    _write_tsv(out / "descriptives.tsv", desc)
+    files.append("descriptives.tsv")
+    if study is not None:
+        _write_tsv(out / "ratings.tsv", study.ratings)
+        files.append("ratings.tsv")
+    files += ["stats.json", "report.html"]
+    atomic_write_text(out / "stats.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
+    content = ReportContent(
+        title=title, source=source, simulated=simulated, summary=summary, descriptives=desc, apa=_apa(summary),
+        evaluation_svg=svg, figures=rendered, metrics_summary=metrics_summary, correlations=correlations,
+        provenance=[{"participant_id": s["participant_id"], "session": s["session"], **s["provenance"]}
+                    for s in (study.sessions if study is not None else [])],
+        files=sorted(files), software=f"steerfeel-study {__version__}")
+    atomic_write_text(out / "report.html", build_report(content))
+    _echo_findings(summary, echo)
+    return AnalysisResult(out, sorted(files), summary, simulated)
+
+
+def _observed_scale(data: Any) -> tuple[float, float] | None:
+    if {"scale_min", "scale_max"} <= set(data.columns):
+        lo, hi = data["scale_min"].dropna().unique(), data["scale_max"].dropna().unique()
+        if len(lo) == 1 and len(hi) == 1 and float(lo[0]) < float(hi[0]):
+            return float(lo[0]), float(hi[0])
+    return None
+
+
+def _echo_findings(summary: dict, echo: Callable[[str], None]) -> None:
+    for problem in summary.get("problems") or []:
+        echo(f"problem: {problem}")
+    for e in summary.get("excluded") or []:
+        where = f" ({e['factor']})" if e.get("factor") else ""
+        echo(f"excluded: {e.get('participant_id')}{where}: {e.get('reason')}")
+
+
+def analyze_study(study_dir: Path, out: Path | None = None, *, scale: tuple[float, float] | None = None,
+                  conditions: list[str] | None = None, factors: list[str] | None = None, method: str = "auto",
+                  seed: int = 0, echo: Callable[[str], None] = print) -> AnalysisResult:
+    """Every session of a study folder -> stats, metrics, figures and report in `out`."""
+    from analysis.tidy import load_study
+    from study.store import StudyPaths
+
+    study_dir = Path(study_dir)
+    data = load_study(study_dir)
+    target = check_out_dir(out if out is not None else StudyPaths(study_dir).derivatives / "analysis", [])
+    if len(data.ratings) == 0:
+        raise StudyError(f"{study_dir} holds sessions but no ratings")
+    return _analyse(data.ratings, target, scale=scale or data.scale, conditions=conditions or data.conditions,
+                    factors=factors or data.factors, method=method, seed=seed, source=f"study folder {study_dir}",
+                    title=f"Steering-feel study: {study_dir.resolve().name}", simulated=data.simulated,
+                    study=data, echo=echo)
+
+
+def analyze_ratings(path: Path, out: Path, *, scale: tuple[float, float] | None = None,
+                    conditions: list[str] | None = None, factors: list[str] | None = None, method: str = "auto",
+                    seed: int = 0, echo: Callable[[str], None] = print) -> AnalysisResult:
+    """A ratings table alone (TSV or CSV) -> stats, figures and report in `out`."""
+    from analysis.ratings import load_ratings_table
+    from analysis.tidy import truthy
+
+    path = Path(path)
+    table = load_ratings_table(path)
+    target = check_out_dir(out, [path])
+    simulated = "simulated" in table and bool(table["simulated"].map(truthy).any())
+    return _analyse(table, target, scale=scale, conditions=conditions, factors=factors, method=method, seed=seed,
+                    source=f"ratings table {path.name}", title=f"Steering-feel ratings: {path.name}",
+                    simulated=simulated, echo=echo)

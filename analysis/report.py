@@ -1,0 +1,232 @@
+"""The self-contained HTML report: one file, images inlined (SVG text or base64 PNG), no external assets."""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+CSS = """
+body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;max-width:1100px;margin:2em auto;
+padding:0 1em;color:#1b1b1b;line-height:1.45}
+h1{font-size:1.6em}h2{font-size:1.25em;margin-top:2em;border-bottom:1px solid #ccc}h3{font-size:1.05em}
+table{border-collapse:collapse;margin:.6em 0 1.2em;font-size:.88em}
+th,td{border:1px solid #ccc;padding:.25em .55em;text-align:right}th{background:#f2f2f2}
+td.text,th.text{text-align:left}
+.banner{background:#b00020;color:#fff;font-weight:bold;padding:.8em 1em;border-radius:4px;font-size:1.1em}
+.problems{background:#fff4e5;border-left:4px solid #e69f00;padding:.5em 1em}
+.ok{background:#eef7ee;border-left:4px solid #2e7d32;padding:.5em 1em}
+.note{color:#555;font-size:.9em}figure{margin:1em 0}figcaption{color:#444;font-size:.9em}
+img,svg{max-width:100%;height:auto}code{background:#f4f4f4;padding:0 .2em}
+"""
+
+
+@dataclass
+class ReportContent:
+    """Everything the report shows; built by analysis.analyze."""
+
+    title: str
+    source: str  # what was analysed, in words
+    simulated: bool
+    summary: dict  # the stats.json content
+    descriptives: Any  # DataFrame: factor, condition, n, mean, sd, median, q1, q3, iqr, ci95_low, ci95_high
+    apa: dict[str, list[str]]  # factor -> result sentences
+    evaluation_svg: str
+    figures: list[tuple[str, bytes]] = field(default_factory=list)  # (caption, PNG bytes)
+    metrics_summary: Any = None  # DataFrame or None
+    correlations: Any = None  # DataFrame or None
+    provenance: list[dict] = field(default_factory=list)  # one per session
+    files: list[str] = field(default_factory=list)
+    software: str = ""
+
+
+def fmt(value: Any, kind: str = "g") -> str:
+    """A table cell: p-values APA style, other numbers to 4 significant digits, missing as n/a."""
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return "n/a"
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, (int, float)) or hasattr(value, "item"):
+        v = float(value)
+        if kind == "p":
+            return "< .001" if v < 0.001 else f"{v:.3f}".lstrip("0") if v < 1 else "1.000"
+        if kind == "int" and v == int(v):
+            return str(int(v))
+        return f"{v:.4g}"
+    return str(value)
+
+
+def table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
+    """An HTML table; columns are (key, heading, kind) with kind 'text', 'p', 'int' or 'g'."""
+    head = "".join(f'<th class="{"text" if k == "text" else ""}">{html.escape(h)}</th>' for _, h, k in columns)
+    body = []
+    for row in rows:
+        cells = []
+        for key, _, kind in columns:
+            css = ' class="text"' if kind == "text" else ""
+            cells.append(f"<td{css}>{html.escape(fmt(row.get(key), kind))}</td>")
+        body.append("<tr>" + "".join(cells) + "</tr>")
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
+
+
+def factor_results(summary: dict) -> dict[str, dict]:
+    """The per-factor part of a stats summary, keyed by factor id."""
+    for key in ("per_factor", "results", "by_factor"):
+        if isinstance(summary.get(key), dict):
+            return summary[key]
+    return {f: summary[f] for f in summary.get("factors", []) if isinstance(summary.get(f), dict)}
+
+
+def _min_p_text(value: Any, n_pairs: int) -> str:
+    """The design's floor on the pairwise p-values, in words."""
+    if isinstance(value, dict) and "p_min" in value:
+        text = (f"The smallest two-sided p any of these pairwise tests can reach with n = {fmt(value.get('n'), 'int')} "
+                f"is {fmt(value['p_min'])}, or {fmt(value.get('p_min_holm'))} after Holm's correction for "
+                f"{fmt(value.get('pairs', n_pairs), 'int')} pairs")
+        if value.get("reachable") is False:
+            text += (f": no pair can be significant at alpha = {fmt(value.get('alpha'))}"
+                     f" ({fmt(value.get('n_needed'), 'int')} subjects would be needed)")
+        return text + "."
+    return f"The smallest p-value these pairwise tests can reach at this n: {fmt(value)} ({n_pairs} pairs)."
+
+
+def _svg_inline(svg: str) -> str:
+    start = svg.find("<svg")
+    return svg[start:] if start >= 0 else ""
+
+
+def _png_inline(png: bytes, alt: str) -> str:
+    data = base64.b64encode(png).decode("ascii")
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{data}">'
+
+
+def _problems_section(summary: dict) -> str:
+    problems = summary.get("problems") or []
+    excluded = summary.get("excluded") or []
+    parts = ["<h2>Data problems and exclusions</h2>"]
+    if not problems and not excluded:
+        parts.append('<p class="ok">No missing cells, duplicates or out-of-scale values; no subject excluded.</p>')
+        return "".join(parts)
+    if problems:
+        items = "".join(f"<li>{html.escape(str(p))}</li>" for p in problems)
+        parts.append(f'<div class="problems"><p>Problems found in the ratings:</p><ul>{items}</ul></div>')
+    if excluded:
+        items = "".join(
+            f"<li><b>{html.escape(str(e.get('participant_id', '?')))}</b>"
+            + (f" ({html.escape(str(e['factor']))})" if e.get("factor") else "")
+            + f": {html.escape(str(e.get('reason', 'no reason given')))}</li>" for e in excluded)
+        parts.append(f"<p>Excluded listwise from the statistics:</p><ul>{items}</ul>")
+    return "".join(parts)
+
+
+def _statistics_section(content: ReportContent) -> str:
+    summary = content.summary
+    out = ["<h2>Statistics per factor</h2>"]
+    desc = content.descriptives
+    for factor, res in factor_results(summary).items():
+        out.append(f"<h3>{html.escape(factor)}</h3>")
+        sentences = content.apa.get(factor, [])
+        for sentence in sentences:
+            out.append(f"<p>{html.escape(sentence)}</p>")
+        for note in res.get("notes") or []:
+            if str(note) not in sentences:
+                out.append(f'<p class="note">{html.escape(str(note))}</p>')
+        if desc is not None and len(desc):
+            rows = desc[desc["factor"] == factor].to_dict("records")
+            out.append(table(rows, [("condition", "condition", "text"), ("n", "n", "int"), ("mean", "mean", "g"),
+                                    ("sd", "SD", "g"), ("median", "median", "g"), ("q1", "Q1", "g"),
+                                    ("q3", "Q3", "g"), ("iqr", "IQR", "g"), ("ci95_low", "95 % CI low", "g"),
+                                    ("ci95_high", "95 % CI high", "g")]))
+        fr = res.get("friedman") or {}
+        if fr:
+            out.append("<p>Friedman test (tie-corrected):</p>")
+            out.append(table([fr], [("chi2", "chi2", "g"), ("df", "df", "int"), ("p", "p (chi-square)", "p"),
+                                    ("p_exact", "p (exact/permutation)", "p"), ("kendall_w", "Kendall W", "g"),
+                                    ("n", "n", "int")]))
+        pairs = res.get("pairwise") or []
+        if pairs:
+            out.append("<p>Pairwise Wilcoxon signed-rank tests, Holm-corrected (W+ = sum of ranks of the "
+                       "positive differences a - b):</p>")
+            out.append(table(pairs, [("a", "a", "text"), ("b", "b", "text"), ("n", "n (non-zero)", "int"),
+                                     ("w_plus", "W+", "g"), ("p", "p", "p"), ("p_holm", "p (Holm)", "p"),
+                                     ("rank_biserial", "rank-biserial r", "g"), ("method", "method", "text")]))
+            if "min_attainable_p" in res:
+                out.append(f'<p class="note">{_min_p_text(res["min_attainable_p"], len(pairs))}</p>')
+        rm = res.get("rm_anova") or {}
+        if rm:
+            out.append("<p>Repeated-measures ANOVA (sensitivity analysis):</p>")
+            out.append(table([rm], [("F", "F", "g"), ("df1", "df1", "g"), ("df2", "df2", "g"), ("p", "p", "p"),
+                                    ("eps_gg", "GG epsilon", "g"), ("p_gg", "p (GG)", "p")]))
+    return "".join(out)
+
+
+def _metrics_section(content: ReportContent) -> str:
+    out = []
+    ms = content.metrics_summary
+    if ms is not None and len(ms):
+        out.append("<h2>Objective metrics</h2><p>Mean over subjects of each subject's mean per condition "
+                   "(SI units: rad, N m, s, J per cycle).</p>")
+        cols = [(c, c, "text" if c == "metric" else "g") for c in ms.columns]
+        out.append(table(ms.to_dict("records"), cols))
+    cr = content.correlations
+    if cr is not None and len(cr):
+        out.append("<h3>Rank correlation of metrics with ratings</h3><p class=\"note\">Spearman's rho over "
+                   "subject x condition cells (repeated measures: the cells are not independent, so read "
+                   "the p-values as descriptive).</p>")
+        out.append(table(cr.to_dict("records"), [("metric", "metric", "text"), ("factor", "factor", "text"),
+                                                 ("n", "n", "int"), ("rho", "rho", "g"), ("p", "p", "p")]))
+    return "".join(out)
+
+
+def _provenance_section(content: ReportContent) -> str:
+    out = ["<h2>Provenance</h2>", f"<p>Source: {html.escape(content.source)}.</p>"]
+    if content.software:
+        out.append(f"<p>Analysed with {html.escape(content.software)}.</p>")
+    if content.provenance:
+        rows = []
+        for p in content.provenance:
+            versions = p.get("versions")
+            rows.append({"session": f"{p.get('participant_id', '')} {p.get('session', '')}",
+                         "status": p.get("status"), "simulated": p.get("simulated"),
+                         "config_sha256": str(p.get("config_sha256") or "n/a")[:16],
+                         "seed": p.get("seed", p.get("seeds")), "git_commit": str(p.get("git_commit") or "n/a")[:12],
+                         "versions": ", ".join(f"{k} {v}" for k, v in versions.items())
+                         if isinstance(versions, dict) else versions})
+        out.append(table(rows, [("session", "session", "text"), ("status", "status", "text"),
+                                ("simulated", "simulated", "text"), ("config_sha256", "config SHA-256", "text"),
+                                ("seed", "seed", "text"), ("git_commit", "git commit", "text"),
+                                ("versions", "versions", "text")]))
+    else:
+        out.append("<p>A ratings table alone: no session provenance is available.</p>")
+    if content.files:
+        out.append("<p>Files written beside this report: " + ", ".join(
+            f"<code>{html.escape(f)}</code>" for f in content.files) + ".</p>")
+    return "".join(out)
+
+
+def build_report(content: ReportContent) -> str:
+    """The whole report as one HTML document."""
+    summary = content.summary
+    parts = [f"<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\"><title>{html.escape(content.title)}"
+             f"</title><style>{CSS}</style></head><body>", f"<h1>{html.escape(content.title)}</h1>"]
+    if content.simulated:
+        parts.append('<p class="banner">SIMULATED DATA: some or all of these data come from a simulated '
+                     "handwheel or simulated participants. They demonstrate the pipeline and are not "
+                     "evidence about human steering feel.</p>")
+    conditions = ", ".join(summary.get("conditions", []))
+    factors = ", ".join(summary.get("factors", []))
+    parts.append(f"<p>{fmt(summary.get('n_subjects'), 'int')} subjects in the statistics; conditions: "
+                 f"{html.escape(conditions)}; factors: {html.escape(factors)}.</p>")
+    parts.append("<h2>Evaluation chart</h2><figure>" + _svg_inline(content.evaluation_svg) +
+                 "<figcaption>Mean rating per condition and factor; error bars are 95 % within-subject "
+                 "confidence intervals (Cousineau-Morey); points are the individual subjects.</figcaption></figure>")
+    parts.append(_problems_section(summary))
+    parts.append(_statistics_section(content))
+    for caption, png in content.figures:
+        parts.append(f"<figure>{_png_inline(png, caption)}<figcaption>{html.escape(caption)}</figcaption></figure>")
+    parts.append(_metrics_section(content))
+    parts.append(_provenance_section(content))
+    parts.append("</body></html>\n")
+    return "\n".join(parts)

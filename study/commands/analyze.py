@@ -1,0 +1,51 @@
+"""`study analyze`: a study folder or a ratings table -> statistics, figures and the HTML report."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "Analyse a study folder or a ratings table: statistics, objective metrics, charts, HTML report."
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("data_dir", nargs="?", metavar="DATA_DIR", help="a study folder (every session is read)")
+    p.add_argument("--ratings", metavar="FILE", help="analyse a ratings table alone (TSV or CSV, long format)")
+    p.add_argument("--out", metavar="DIR",
+                   help="output folder (default for a study folder: <study>/derivatives/analysis)")
+    p.add_argument("--scale", nargs=2, type=float, metavar=("MIN", "MAX"),
+                   help="the rating scale; values outside it are reported and dropped (default: the study's)")
+    p.add_argument("--conditions", nargs="+", metavar="ID", help="condition order (default: the study's, then as found)")
+    p.add_argument("--factors", nargs="+", metavar="ID", help="factor order (default: the study's, then as found)")
+    p.add_argument("--method", choices=["auto", "r"], default="auto",
+                   help="pairwise p-values: the most accurate available (auto) or R's wilcox.test defaults (r)")
+    p.add_argument("--seed", type=int, default=0, help="seed of any permutation p-value (default 0)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from study.errors import StudyError
+
+    if bool(args.data_dir) == bool(args.ratings):
+        raise StudyError("give either a study folder (DATA_DIR) or --ratings FILE, not both or neither")
+    if args.scale and not args.scale[0] < args.scale[1]:
+        raise StudyError(f"--scale {args.scale[0]:g} {args.scale[1]:g}: the minimum must be below the maximum")
+    scale = tuple(args.scale) if args.scale else None
+    options = dict(scale=scale, conditions=args.conditions, factors=args.factors, method=args.method,
+                   seed=args.seed, echo=print)
+    from analysis.analyze import analyze_ratings, analyze_study
+
+    if args.ratings:
+        if not args.out:
+            raise StudyError("--out DIR is required with --ratings")
+        result = analyze_ratings(Path(args.ratings), Path(args.out), **options)
+    else:
+        data_dir = Path(args.data_dir)
+        if not data_dir.is_dir():
+            raise StudyError(f"{data_dir} is not a folder")
+        result = analyze_study(data_dir, Path(args.out) if args.out else None, **options)
+    if result.simulated:
+        print("note: these data are (partly) simulated; the report says so.")
+    print(f"analysed {result.summary.get('n_subjects', '?')} subjects; wrote {len(result.files)} files to {result.out}")
+    print(f"report: {result.report}")
+    return 0
