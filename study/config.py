@@ -332,10 +332,10 @@ class StudyConfig:
         return WallParams.from_mapping(self.lock)
 
     def safety_limits(self):
-        """The safety supervisor's limits (protocol.safety.SafetyLimits)."""
+        """The safety supervisor's limits (protocol.safety.SafetyLimits), cut-off following the walls."""
         from protocol.safety import SafetyLimits
 
-        return SafetyLimits.from_mapping(self.safety)
+        return SafetyLimits.from_mapping(self.safety).with_walls(self.wall_params())
 
     def make_law(self, condition: str):
         """The feel law of one condition, with the configured walls."""
@@ -414,12 +414,12 @@ def config_from_mapping(
     study = _study(root.table("study", required=True))
     lock, walls, lock_deg = _lock(root.raw("lock", {}), error)
     plant, plant_params = _plant(root.raw("plant", {}), error)
-    safety, limits = _safety(root.raw("safety", {}), error)
+    safety, limits = _safety(root.raw("safety", {}), walls, error)
     conditions = _conditions(root.table("conditions", required=True), walls, error)
     trials = _trials(root.table("trials", required=True), lock_deg, limits, error)
     ratings = _ratings(root.table("ratings", required=True), error)
     root.done()
-    _check_passivity(walls, plant_params, error)
+    _check_passivity(walls, plant_params, limits, error)
     return StudyConfig(study, conditions, plant, lock, safety, trials, ratings, lock_deg, source, text)
 
 
@@ -456,72 +456,64 @@ def _conditions(t: _Table, walls: Any, error) -> ConditionsSection:
 
 def _law_params(cid: str, t: _Table, walls: Any, error) -> dict[str, Any]:
     """One condition's law table, validated by conditions.laws.make_law (which names the field)."""
-    from conditions.errors import ParameterError
+    from conditions.laws import make_law
 
     t.seen.update(t.mapping)  # the law owns its fields: make_law refuses unknown ones
-    try:
-        from conditions.laws import make_law
-    except ImportError:  # PENDING conditions.laws (plant): structure-only check until it lands
-        return _plain_numbers(t.mapping, t.path, error)
-    try:
-        law = make_law(cid, t.mapping, walls=walls)
-    except ParameterError as exc:
-        raise error(_in_section(str(exc), t.path)) from None
-    to_mapping = getattr(law, "to_mapping", None)
-    return _plain(to_mapping()) if to_mapping else _plain(t.mapping)
+    law = _delegate(lambda m: make_law(cid, m, walls=walls), t.mapping, t.path, error)
+    return _plain(law.to_mapping())
 
 
 def _lock(value: Any, error) -> tuple[dict[str, Any], Any, float]:
     """[lock] via conditions.walls.WallParams.from_mapping: the mapping, the walls, the lock in degrees."""
-    _Table(value, "lock", error)
-    try:
-        from conditions.walls import WallParams
-    except ImportError:  # PENDING conditions.walls (plant): structure-only check until it lands
-        mapping = _plain_numbers(value, "lock", error)
-        lock_deg = _check_number(mapping.get("lock_angle_deg", 120.0), "lock.lock_angle_deg", error, gt=0, le=720)
-        return mapping, None, lock_deg
+    from conditions.walls import WallParams
+
     walls = _delegate(WallParams.from_mapping, value, "lock", error)
-    return _snapshot(walls, value), walls, math.degrees(walls.lock_angle)
+    return _plain(walls.to_mapping()), walls, round(math.degrees(walls.lock_angle), 9)
 
 
 def _plant(value: Any, error) -> tuple[dict[str, Any], Any]:
     """[plant] via conditions.params.plant_params_from_mapping."""
-    _Table(value, "plant", error)
-    try:
-        from conditions.params import plant_params_from_mapping
-    except ImportError:  # PENDING conditions.params (plant): structure-only check until it lands
-        return _plain_numbers(value, "plant", error), None
+    from conditions.params import plant_params_from_mapping
+
     params = _delegate(plant_params_from_mapping, value, "plant", error)
-    return _snapshot(params, value), params
+    return _plain(params.to_mapping()), params
 
 
-def _safety(value: Any, error) -> tuple[dict[str, Any], Any]:
-    """[safety] via protocol.safety.SafetyLimits.from_mapping."""
-    _Table(value, "safety", error)
-    try:
-        from protocol.safety import SafetyLimits
-    except ImportError:  # PENDING protocol.safety (loop): structure-only check until it lands
-        return _plain_numbers(value, "safety", error), None
-    limits = _delegate(SafetyLimits.from_mapping, value, "safety", error)
-    return _snapshot(limits, value), limits
+def _safety(value: Any, walls: Any, error) -> tuple[dict[str, Any], Any]:
+    """[safety] via protocol.safety.SafetyLimits.from_mapping; the lock cut-off comes from [lock]."""
+    from protocol.safety import SafetyLimits
+
+    if isinstance(value, Mapping):
+        for key in ("lock_angle_rad", "cutoff_margin_rad"):
+            if key in value:
+                raise error(f"safety.{key} follows the walls: set lock.lock_angle_deg and lock.cutoff_margin_deg instead")
+    limits = _delegate(SafetyLimits.from_mapping, value, "safety", error).with_walls(walls)
+    snapshot = {k: v for k, v in _plain(limits.to_mapping()).items() if k not in ("lock_angle_rad", "cutoff_margin_rad")}
+    return snapshot, limits
 
 
-def _check_passivity(walls: Any, plant: Any, error) -> None:
-    """The virtual wall must be passive for the loop period and the wheel's damping."""
-    if walls is None or plant is None:
-        return  # PENDING: runs once conditions.walls and conditions.params have landed
-    from conditions.errors import ParameterError
+def _check_passivity(walls: Any, plant: Any, limits: Any, error) -> None:
+    """The virtual wall must be passive and stable for the loop period and the wheel's damping."""
     from protocol.safety import check_wall_passivity
 
-    try:
-        check_wall_passivity(
-            walls.k_lock, walls.damping, plant.dt, plant.handwheel.inertia, plant.handwheel.damping
-        )
-    except ParameterError as exc:
-        raise error(f"lock: {exc}") from None
+    _delegate(
+        lambda _: check_wall_passivity(
+            walls.k_lock,
+            walls.damping,
+            plant.dt,
+            plant.handwheel.inertia,
+            plant.handwheel.damping,
+            max_torque_nm=limits.max_torque_nm,
+            cutoff_margin=walls.cutoff_margin,
+        ),
+        None,
+        "lock",
+        error,
+    )
 
 
 def _delegate(build: Callable[[Any], Any], value: Any, section: str, error) -> Any:
+    """Call the owner's validator; its ParameterError becomes one StudyError sentence naming the field."""
     from conditions.errors import ParameterError
 
     try:
@@ -532,33 +524,7 @@ def _delegate(build: Callable[[Any], Any], value: Any, section: str, error) -> A
 
 def _in_section(message: str, section: str) -> str:
     """The owner's message, prefixed with the section unless it already names its field."""
-    head = section.split(".")[0]
-    return message if message.startswith(head) else f"{section}: {message}"
-
-
-def _snapshot(obj: Any, given: Any) -> dict[str, Any]:
-    to_mapping = getattr(obj, "to_mapping", None)
-    return _plain(to_mapping()) if to_mapping else _plain(given)
-
-
-def _plain_numbers(value: Any, path: str, error) -> dict[str, Any]:
-    """Structure check of a table owned elsewhere: nested tables of numbers, booleans and strings."""
-    if not isinstance(value, Mapping):
-        raise error(f"{path} must be a table, got {_fmt(value)}")
-    out: dict[str, Any] = {}
-    for key, v in value.items():
-        name = f"{path}.{key}"
-        if isinstance(v, Mapping):
-            out[key] = _plain_numbers(v, name, error)
-        elif isinstance(v, (bool, str)):
-            out[key] = v
-        elif isinstance(v, (int, float)):
-            out[key] = _check_number(v, name, error) if isinstance(v, float) else v
-        elif isinstance(v, list):
-            out[key] = [_check_number(x, f"{name}[{i}]", error) for i, x in enumerate(v)]
-        else:
-            raise error(f"{name} must be a number, boolean, string or table, got {_fmt(v)}")
-    return out
+    return message if message.startswith(section) else f"{section}: {message}"
 
 
 def _inside_lock(named: list[tuple[str, float]], lock_deg: float, error) -> None:
@@ -599,9 +565,7 @@ def _trials(t: _Table, lock_deg: float, limits: Any, error) -> TrialsSection:
     _inside_lock([("trials.sweep.amplitude_deg", sweep.amplitude_deg)], lock_deg, error)
     s.done()
     t.done()
-    max_speed = getattr(limits, "max_speed_rad_s", None)
-    if max_speed:
-        _check_speeds(ret, sweep, max_speed, error)
+    _check_speeds(ret, sweep, limits.max_speed_rad_s, error)
     return TrialsSection(familiarisation, ret, lock, sweep)
 
 

@@ -181,3 +181,46 @@ def test_a_shorter_variant_of_the_default_loads():
 
     cfg = config_from_mapping(_with(short))
     assert cfg.trials.return_.angles_deg == (45.0,) and cfg.trials.sweep.frequencies_hz == (0.5, 1.0)
+
+
+OWNED = [
+    # the tables validated by their owners (plant, walls, laws, safety), reported with the field path
+    (lambda m: m["plant"]["vehicle"].update(speed_kmh=-3), "study.toml: plant.vehicle.speed_kmh must be >= 0, got -3"),
+    (lambda m: m["plant"]["vehicle"].update(spede=3), "plant.vehicle.spede is not a known parameter"),
+    (lambda m: m["plant"].update(engine={}), "plant.engine is not a known"),
+    (lambda m: m["conditions"]["torque_map"].update(k_alpha="x"), "conditions.torque_map.k_alpha must be a number"),
+    (lambda m: m["conditions"]["spring"].update(stifness=3), "conditions.spring.stifness is not a known parameter"),
+    (lambda m: m["conditions"].update(ids=["spring", "torque_map", "magic"], magic={}),
+     "conditions.magic: unknown feel law 'magic'"),
+    (lambda m: m["safety"].update(max_torque_nm=-1), "safety.max_torque_nm must be a finite number"),
+    (lambda m: m["safety"].update(lock_angle_rad=2.0), "safety.lock_angle_rad follows the walls"),
+    (lambda m: m["lock"].update(lock_angle_deg="120"), "lock.lock_angle_deg"),
+    # the wall must be passive at the loop period: Colgate & Schenkel b > K*T/2 + B with b = 0.368, T = 1 ms
+    (lambda m: m["lock"].update(k_lock=600.0), "lock: the lock wall is not passive"),
+    # targets faster than the safety speed limit: 2*pi*f*A at 2 Hz and 30 deg is 6.6 rad/s
+    (lambda m: m["safety"].update(max_speed_rad_s=5.0), "trials.sweep.frequencies_hz[5] (2 Hz at 30°) asks for a peak speed of 6.6"),
+    (lambda m: m["trials"]["return"].update(ramp_deg_s=600.0), "trials.return.ramp_deg_s (600°/s) must be below"),
+]
+
+
+@pytest.mark.parametrize("change, expected", OWNED, ids=[e for _, e in OWNED])
+def test_owned_tables_are_validated_by_their_owners(change, expected):
+    assert expected in _error(_with(change))
+
+
+def test_a_narrower_lock_moves_the_trial_limits():
+    with_lock = _with(lambda m: m["lock"].update(lock_angle_deg=80.0))
+    assert "trials.return.angles_deg[2] must be inside the lock range (±80°), got 90" in _error(with_lock)
+
+
+def test_runtime_objects_come_from_the_validated_tables():
+    cfg = load_config(None)
+    walls, limits = cfg.wall_params(), cfg.safety_limits()
+    assert walls.lock_angle == pytest.approx(math.radians(120)) and walls.k_lock == 50.0
+    assert limits.lock_angle_rad == walls.lock_angle and limits.cutoff_margin_rad == walls.cutoff_margin
+    assert cfg.speed_mps == pytest.approx(60 / 3.6)
+    assert cfg.plant_params().handwheel.inertia == 0.019
+    for cid in cfg.conditions.ids:
+        assert cfg.make_law(cid).torque is not None
+    with pytest.raises(StudyError, match="not a condition of this study"):
+        cfg.make_law("hps")
