@@ -1,0 +1,167 @@
+"""Opening the CAN bus the python-can way, and logging its raw frames with python-can's writers.
+
+The bus settings come, highest priority first, from command-line options, python-can's
+environment variables (CAN_INTERFACE, CAN_CHANNEL, CAN_BITRATE, CAN_CONFIG) and a python-can
+configuration file (--can-config, else ~/.canrc, ~/.can, /etc/can.conf), so any adapter
+python-can supports works unchanged. Raw logs use `can.Logger`: .blf (Vector), .asc (Vector
+ASCII) or .log (can-utils candump).
+"""
+
+from __future__ import annotations
+
+import argparse
+import threading
+import uuid
+from pathlib import Path
+from typing import Any
+
+from study.errors import StudyError
+
+LOG_EXTENSIONS = ("blf", "asc", "log")
+DEFAULT_BITRATE = 1_000_000
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    """The bus options of every command that opens the CAN bus."""
+    g = parser.add_argument_group("CAN bus (else $CAN_INTERFACE, $CAN_CHANNEL, $CAN_BITRATE, python-can config file)")
+    g.add_argument("--can-interface", metavar="NAME",
+                   help="python-can interface: socketcan, pcan, kvaser, vector, slcan, virtual, ...")
+    g.add_argument("--can-channel", metavar="CHANNEL", help="channel, e.g. can0, PCAN_USBBUS1, 0, /dev/ttyACM0")
+    g.add_argument("--can-bitrate", metavar="BIT/S", type=_bitrate, help="bitrate in bit/s (default 1000000)")
+    g.add_argument("--can-config", metavar="FILE", help="a python-can configuration file (INI, [default] section)")
+    g.add_argument("--can-log-format", choices=LOG_EXTENSIONS, default="blf",
+                   help="raw frame log format: blf (Vector), asc (Vector ASCII), log (candump) (default blf)")
+
+
+def _bitrate(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number of bit/s, got {text!r}") from None
+    if not 10_000 <= value <= 1_000_000:
+        raise argparse.ArgumentTypeError(f"must be between 10000 and 1000000 bit/s for classic CAN, got {value}")
+    return value
+
+
+def bus_config_from_args(args: argparse.Namespace) -> dict[str, Any]:
+    """The options given on the command line, as a partial python-can bus configuration."""
+    config: dict[str, Any] = {}
+    for key in ("interface", "channel", "bitrate", "config"):
+        value = getattr(args, f"can_{key}", None)
+        if value is not None:
+            config[key] = value
+    return config
+
+
+def resolve_bus_config(options: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Options, then the environment, then the config file: python-can's `load_config` order.
+
+    Returns a complete configuration (interface, channel, bitrate, ...); StudyError for a bad one.
+    """
+    import can
+
+    given = dict(options or {})
+    path = given.pop("config", None)
+    if path is not None and not Path(path).is_file():
+        raise StudyError(f"the python-can configuration file {path} does not exist.")
+    try:
+        config = dict(can.util.load_config(path=path, config=given))
+    except can.CanInterfaceNotImplementedError as exc:
+        if '"None"' in str(exc):
+            raise StudyError(
+                "no CAN interface given: use --can-interface (e.g. virtual or socketcan), "
+                "$CAN_INTERFACE or a python-can configuration file."
+            ) from None
+        raise StudyError(
+            f"unknown CAN interface ({exc}); choose one of: {', '.join(sorted(can.VALID_INTERFACES))}."
+        ) from None
+    except (ValueError, KeyError, TypeError, OSError) as exc:
+        raise StudyError(f"the CAN bus configuration is invalid: {exc}.") from None
+    interface = config.get("interface")
+    if not interface:
+        raise StudyError(
+            "no CAN interface given: use --can-interface (e.g. virtual or socketcan), "
+            "$CAN_INTERFACE or a python-can configuration file."
+        )
+    if interface not in can.VALID_INTERFACES:
+        raise StudyError(f"unknown CAN interface {interface!r}; choose one of: {', '.join(sorted(can.VALID_INTERFACES))}.")
+    bitrate = config.get("bitrate", DEFAULT_BITRATE)
+    if not (isinstance(bitrate, int) and not isinstance(bitrate, bool) and 10_000 <= bitrate <= 1_000_000):
+        raise StudyError(f"the CAN bitrate must be a whole number of bit/s in 10000..1000000, got {bitrate!r}.")
+    config["bitrate"] = bitrate
+    if interface == "virtual" and not config.get("channel"):
+        config["channel"] = f"steerfeel-{uuid.uuid4().hex[:12]}"  # private to this session
+    if config.get("channel") is None:
+        raise StudyError(f"no CAN channel given for interface {interface!r}: use --can-channel or $CAN_CHANNEL.")
+    return config
+
+
+def open_bus(config: dict[str, Any]):
+    """A python-can bus for a resolved configuration; StudyError (one sentence) if it cannot be opened."""
+    import can
+
+    kwargs = {k: v for k, v in config.items() if k not in ("config",)}
+    interface = kwargs.get("interface")
+    if interface == "virtual":
+        kwargs.pop("bitrate", None)  # the virtual bus has no bit timing
+        kwargs.setdefault("receive_own_messages", False)
+    try:
+        return can.Bus(**kwargs)
+    except (can.CanError, OSError, ImportError, ValueError, TypeError, AttributeError, NotImplementedError) as exc:
+        reason = str(exc).strip().rstrip(".") or type(exc).__name__
+        raise StudyError(
+            f"cannot open CAN interface {interface!r} channel {config.get('channel')!r}: {reason}."
+        ) from None
+
+
+def describe(config: dict[str, Any]) -> dict[str, Any]:
+    """The bus settings for the provenance record (plain values only)."""
+    return {k: (v if isinstance(v, (str, int, float, bool)) or v is None else str(v)) for k, v in config.items()}
+
+
+def free_log_path(path: Path) -> Path:
+    """`path`, or the first `<stem>-partN<suffix>` beside it that does not exist: a log is never overwritten."""
+    path = Path(path)
+    if not path.exists():
+        return path
+    n = 2
+    while True:
+        candidate = path.with_name(f"{path.stem}-part{n}{path.suffix}")
+        if not candidate.exists():
+            return candidate
+        n += 1
+
+
+class RawLog:
+    """Every frame sent and received, written through a python-can writer chosen by the file suffix.
+
+    Thread-safe; `stop` flushes and closes it and is safe to call more than once.
+    """
+
+    def __init__(self, path: Path) -> None:
+        import can
+
+        suffix = Path(path).suffix.lstrip(".").lower()
+        if suffix not in LOG_EXTENSIONS:
+            raise StudyError(f"raw CAN logs are .blf, .asc or .log files, not {Path(path).name!r}.")
+        self.path = free_log_path(Path(path))
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+            self._writer = can.Logger(str(self.path))
+        except OSError as exc:
+            raise StudyError(f"cannot write the raw CAN log {self.path}: {exc.strerror or exc}.") from None
+        self._lock = threading.Lock()
+        self.frames = 0
+        self.closed = False
+
+    def write(self, msg) -> None:
+        with self._lock:
+            if not self.closed:
+                self._writer.on_message_received(msg)
+                self.frames += 1
+
+    def stop(self) -> None:
+        with self._lock:
+            if not self.closed:
+                self.closed = True
+                self._writer.stop()

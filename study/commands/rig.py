@@ -1,0 +1,65 @@
+"""`study rig`: check the CAN handwheel (zero torque) and run its fault drills."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "Check the CAN handwheel rig (zero torque) or run its fault drills (selftest)."
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from protocol.handwheel.canbus import add_bus_arguments
+
+    sub = p.add_subparsers(dest="rig_action", metavar="ACTION")
+    check = sub.add_parser("check", help="connect, read the status, report angle, bus state and frame rates",
+                           description="Connect with zero torque and the power stage off; report the status.")
+    check.add_argument("--duration", type=float, default=0.5, metavar="S", help="seconds of status to read (default 0.5)")
+    check.add_argument("--json", action="store_true", help="print the report as one JSON object")
+    add_bus_arguments(check)
+    test = sub.add_parser("selftest", help="run the fault drills and report reaction times and pass/fail",
+                          description="Run the fault drills; on a real interface only those safe with nobody at "
+                                      "the wheel and zero torque.")
+    test.add_argument("--json", action="store_true", help="print a JSON list of {name, passed, reaction_ms, ...}")
+    test.add_argument("--only", action="append", metavar="DRILL", help="run only this drill (repeatable)")
+    add_bus_arguments(test)
+
+
+def _options(args: argparse.Namespace) -> dict:
+    from protocol.handwheel.canbus import bus_config_from_args
+
+    options = bus_config_from_args(args)
+    return options
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import math
+
+    from study.errors import StudyError
+
+    action = getattr(args, "rig_action", None)
+    if action is None:
+        raise StudyError("say what to do: `study rig check` or `study rig selftest`.")
+    from protocol import rig
+
+    if action == "check":
+        report = rig.rig_check(_options(args), duration_s=args.duration)
+        if args.json:
+            print(json.dumps(report, indent=2, sort_keys=True))
+        else:
+            print(f"interface {report['interface']} channel {report['channel']} bitrate {report['bitrate']}"
+                  f"{' (simulated device)' if report['simulated'] else ''}; bus {report['bus_state']}")
+            print(f"angle {report['angle_deg']:.3f} deg, velocity {report['velocity_rad_s']:.2f} rad/s, "
+                  f"current {report['current_a']:.2f} A, faults {', '.join(report['faults']) or 'none'}")
+            print(f"status {report['status_rate_hz']:.0f} Hz, all frames {report['frame_rate_hz']:.0f} Hz; "
+                  f"device watchdog {report['device_watchdog_ms']} ms, torque limit {report['device_torque_limit_nm']} N*m; "
+                  "torque 0")
+        return 0
+    results = rig.run_selftest(_options(args), only=args.only)
+    if args.json:
+        print(json.dumps([r.to_mapping() for r in results], indent=2))
+    else:
+        for r in results:
+            reaction = "   n/a  " if math.isnan(r.reaction_ms) else f"{r.reaction_ms:6.1f} ms"
+            print(f"{'PASS' if r.passed else 'FAIL'}  {r.name:20s} {r.side:6s} {reaction} (limit {r.limit_ms:g} ms)  {r.detail}")
+    return 0 if all(r.passed for r in results) else 1
