@@ -31,12 +31,15 @@ def utc_now() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="microseconds")
 
 
-def jsonable(value: Any) -> Any:
-    """A value as plain JSON: numpy scalars and arrays to Python, NaN/inf to None, paths to str."""
+def jsonable(value: Any, *, strict: bool = True) -> Any:
+    """A value as plain JSON: numpy scalars and arrays to Python, NaN/inf to None, paths to str.
+
+    Anything else is a TypeError, or its str() when strict is False (for settings of drivers).
+    """
     if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v, strict=strict) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [jsonable(v) for v in value]
+        return [jsonable(v, strict=strict) for v in value]
     if isinstance(value, bool) or value is None or isinstance(value, (int, str)):
         return value
     if isinstance(value, float):
@@ -44,7 +47,9 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, os.PathLike):
         return os.fspath(value)
     if hasattr(value, "tolist"):  # numpy scalar or array
-        return jsonable(value.tolist())
+        return jsonable(value.tolist(), strict=strict)
+    if not strict:
+        return str(value)
     raise TypeError(f"a journal event may not hold a {type(value).__name__}: {value!r}")
 
 
