@@ -10,7 +10,9 @@ session journal (locked, fsynced per event). `assign` gives a session the design
 fewest sessions completed or in progress (ties go to the earlier row); a session in progress holds
 its row, and a resumed session gets its own assignment back, so an interrupted session is never
 counted twice and never loses its row. `confirm` marks it completed; `release` (on abort) frees
-the row. An experimenter's override order is recorded with its reason.
+the row; a held row whose session journal already ends in session_completed or session_aborted
+(the process died between the two writes) is closed out the same way the next time the ledger is
+opened. An experimenter's override order is recorded with its reason.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from dataclasses import dataclass
 
 from study.errors import StudyError
 from study.journal import Journal, read_journal
-from study.store import StudyPaths, check_subject, session_label
+from study.store import StudyPaths, check_subject, session_label, session_status
 
 LOCK_WAIT_S = 10.0  # another runner assigning at the same moment holds the ledger this long at most
 HELD, CONFIRMED, RELEASED = "assigned", "confirmed", "released"
@@ -142,10 +144,32 @@ def _open(study: StudyPaths, conditions: Sequence[str] | None) -> tuple[Journal,
                 f"the study's ledger balances the conditions {', '.join(state.conditions)}, but this "
                 f"configuration has {', '.join(conditions)}; use a new --data folder for a different design"
             )
+        if _reconcile(study, journal, state):
+            state = _state(read_journal(path).events)
         return journal, state
     except BaseException:
         journal.close()
         raise
+
+
+def _reconcile(study: StudyPaths, journal: Journal, state: LedgerState) -> bool:
+    """Close out held slots whose session journal already says completed or aborted (a crash in between)."""
+    changed = False
+    for (subject, label), entry in state.sessions.items():
+        if entry["event"] != HELD:
+            continue
+        status = session_status(study.session(subject, label))
+        if status in ("completed", "aborted"):
+            event = CONFIRMED if status == "completed" else RELEASED
+            journal.append({**_carry(entry), "event": event, "reason": f"the session journal says {status}"})
+            changed = True
+    return changed
+
+
+def _carry(entry: dict) -> dict:
+    """The fields of an assignment that every later ledger entry of the session repeats."""
+    keys = ("subject", "session", "slot", "order", "seed", "override_reason")
+    return {k: entry.get(k) for k in keys}
 
 
 def assign(
@@ -210,9 +234,7 @@ def _close_out(study: StudyPaths, subject: str, session: int | str, event: str, 
             return  # already done (a resumed runner may repeat the last step)
         if entry["event"] != HELD:
             raise StudyError(f"{subject} {label} is {entry['event']} in the ledger and cannot now be {event}")
-        record = {"event": event, "subject": subject, "session": label, "slot": entry["slot"],
-                  "order": entry["order"], "seed": entry["seed"],
-                  "override_reason": entry.get("override_reason")}  # fmt: skip
+        record = {"event": event, **_carry(entry)}
         if reason is not None:
             record["reason"] = reason
         journal.append(record)

@@ -189,3 +189,21 @@ def test_codes_are_a_seeded_permutation_or_fixed():
     assert shuffled[5] == condition_codes(IDS, codes, 5)
     assert len({tuple(c.values()) for c in shuffled}) == 6  # every assignment occurs
     assert condition_codes(IDS, codes, 5, "fixed") == dict(zip(IDS, codes))
+
+
+def test_a_crash_between_the_journal_and_the_ledger_is_reconciled(tmp_path):
+    from study.journal import Journal
+    from study.store import create_session, init_study
+
+    study = init_study(tmp_path / "s", name="s")
+    done, stopped = (_assign(study, s) for s in ("sub-01", "sub-02"))
+    for subject, last in (("sub-01", "session_completed"), ("sub-02", "session_aborted")):
+        paths = create_session(study, subject, 1)
+        with Journal(paths.journal) as j:
+            j.append({"event": "session_started"})
+            j.append({"event": last})  # the process died before confirm()/release()
+    third = _assign(study, "sub-03")
+    state = read_ledger(study)
+    assert state.sessions[("sub-01", "ses-01")]["event"] == "confirmed"
+    assert state.sessions[("sub-02", "ses-01")]["event"] == "released"
+    assert third.slot == stopped.slot and state.completed()[done.slot] == 1
