@@ -165,7 +165,7 @@ class ControlLoop:
         telemetry.append((
             t, theta, omega, state.current if state is not None else NAN, tau_law, tau_cmd,
             getattr(driver, "hand_torque", NAN), *plant_row, ctx.target,
-            int(state.faults) if state is not None else 0, int(self.supervisor.phase),
+            int(state.faults) if state is not None else 0, self.supervisor.phase_code,
             lateness * 1e6, compute * 1e6,
         ))
         return False

@@ -71,7 +71,7 @@ class SafetyLimits:
     soft_start_threshold_nm: float = 0.3  # after arming, wait for a request this small
     soft_start_s: float = 0.5  # then ramp the law's torque in over this time
     lock_angle_rad: float = 2.0 * math.pi / 3.0  # lock position each side (as the walls)
-    cutoff_margin_rad: float = 0.1  # beyond lock + margin: latch
+    cutoff_margin_rad: float = math.radians(15.0)  # beyond lock + margin: latch (as the walls)
 
     _POSITIVE = ("max_torque_nm", "fault_torque_nm", "slew_nm_per_s", "max_speed_rad_s",
                  "latch_speed_rad_s", "soft_start_threshold_nm", "lock_angle_rad")
@@ -166,8 +166,8 @@ def check_wall_passivity(
     Passivity: Colgate & Schenkel (1997), for a virtual wall K, B sampled every T on a device
     with physical damping b: b > K*T/2 + |B|. Stability: the spectral radius of the sampled wheel
     (J, b, zero-order hold, one tick of delay) under the wall must be below 1. Bound: the wall's
-    torque at the cut-off, K * cutoff_margin, must fit within max_torque_nm, so that the wall the
-    subject feels is the linear spring that was checked and not a saturated one.
+    torque at the cut-off, K * cutoff_margin, must reach max_torque_nm, so that the cut-off (a
+    sudden release) is met only by a subject who out-pushes the rig's full torque.
     """
     for name, value in (("k_lock", k_lock), ("dt", dt), ("inertia", inertia)):
         if not (_is_number(value) and math.isfinite(value) and value > 0):
@@ -190,11 +190,12 @@ def check_wall_passivity(
         )
     if max_torque_nm is not None and cutoff_margin is not None:
         peak = k_lock * cutoff_margin
-        if peak > max_torque_nm:
+        if peak < max_torque_nm:
             raise ParameterError(
-                f"the lock wall reaches {peak:.3g} N*m at the cut-off (k_lock {k_lock:g} x margin "
-                f"{cutoff_margin:g} rad), above safety.max_torque_nm {max_torque_nm:g}; lower "
-                "k_lock or the cut-off margin, or raise the torque limit"
+                f"the lock wall reaches only {peak:.3g} N*m at the cut-off (k_lock {k_lock:g} x margin "
+                f"{cutoff_margin:g} rad), below safety.max_torque_nm {max_torque_nm:g}: a subject could "
+                "push through it into the cut-off without meeting the rig's full torque; raise k_lock "
+                "or the cut-off margin"
             )
 
 
@@ -238,7 +239,7 @@ class SafetySupervisor:
         self.dt = float(dt)
         self.on_fault = on_fault
         self.faults: list[FaultEvent] = []
-        self._phase = Phase.DISARMED
+        self._phase = _DISARMED
         self._latched: FaultEvent | None = None
         self._out = 0.0
         self._ramp_ticks = 0
@@ -261,7 +262,7 @@ class SafetySupervisor:
     @property
     def armed(self) -> bool:
         """True while torque may flow (waiting, ramping or running)."""
-        return self._phase in (Phase.WAITING, Phase.RAMPING, Phase.RUNNING)
+        return self._phase in (_WAITING, _RAMPING, _RUNNING)
 
     @property
     def latched(self) -> FaultEvent | None:
@@ -270,6 +271,12 @@ class SafetySupervisor:
 
     @property
     def phase(self) -> Phase:
+        """The current Phase (DISARMED, WAITING, RAMPING, RUNNING or LATCHED)."""
+        return Phase(self._phase)
+
+    @property
+    def phase_code(self) -> int:
+        """The current Phase as a plain int (for the per-tick telemetry)."""
         return self._phase
 
     @property
@@ -282,20 +289,20 @@ class SafetySupervisor:
         self._latched = None
         self._out = 0.0
         self._stale = 0
-        self._phase = Phase.WAITING
+        self._phase = _WAITING
 
     def disarm(self, t: float) -> None:
         """Zero torque without a fault (end of session, pause)."""
         self._out = 0.0
-        if self._phase != Phase.LATCHED:
-            self._phase = Phase.DISARMED
+        if self._phase != _LATCHED:
+            self._phase = _DISARMED
 
     def reconnected(self, t: float) -> None:
         """The driver re-established its link: soft-start again (no fault)."""
         if self.armed:
             self._out = 0.0
             self._stale = 0
-            self._phase = Phase.WAITING
+            self._phase = _WAITING
 
     def zeroed(self) -> None:
         """Zero torque was sent outside `limit` (end of a run): restart the slew limit from zero."""
@@ -312,7 +319,7 @@ class SafetySupervisor:
             return
         event = FaultEvent(float(t), FaultKind(kind), detail)
         self._latched = event
-        self._phase = Phase.LATCHED
+        self._phase = _LATCHED
         self.faults.append(event)
         if self.on_fault is not None:
             self.on_fault(event)
@@ -322,26 +329,35 @@ class SafetySupervisor:
     def limit(self, t: float, tau_request: float, state: HandwheelState | None) -> float:
         """The torque to send this tick: the request after every check and limit (0 if not armed)."""
         phase = self._phase
-        if phase == Phase.DISARMED or phase == Phase.LATCHED:
-            self._observe(state)
+        # Status freshness (the deadline monitor), tracked in every phase.
+        if state is None:
+            self._stale += 1
+        else:
+            key = (state.t, state.counter)
+            if key == self._last_key:
+                self._stale += 1
+            else:
+                self._last_key = key
+                self._stale = 0
+        if phase == _DISARMED or phase == _LATCHED:
             self._out = 0.0
             return 0.0
         fault = self._check(tau_request, state)
         if fault is not None:
             self.trip(t, *fault)
             return 0.0
-        if phase == Phase.WAITING:
+        if phase == _WAITING:
             if abs(tau_request) > self._soft_threshold:
                 self._out = 0.0
                 return 0.0
-            self._phase = phase = Phase.RAMPING if self._ramp_step < 1.0 else Phase.RUNNING
+            self._phase = phase = _RAMPING if self._ramp_step < 1.0 else _RUNNING
             self._ramp_ticks = 0
         tau = tau_request
-        if phase == Phase.RAMPING:
+        if phase == _RAMPING:
             gain = self._ramp_ticks * self._ramp_step
             self._ramp_ticks += 1
             if gain >= 1.0:
-                self._phase = Phase.RUNNING
+                self._phase = _RUNNING
             else:
                 tau *= gain
         top = self._max
@@ -350,7 +366,9 @@ class SafetySupervisor:
         elif tau < -top:
             tau = -top
         if state is not None:
-            tau = speed_limit(tau, state.omega, self._onset, self._latch_speed)
+            omega = state.omega
+            if (omega > self._onset or omega < -self._onset) and tau != 0.0:
+                tau = speed_limit(tau, omega, self._onset, self._latch_speed)
         prev = self._out
         step = self._slew_step
         if tau > prev + step:
@@ -360,38 +378,32 @@ class SafetySupervisor:
         self._out = tau
         return tau
 
-    def _observe(self, state: HandwheelState | None) -> bool:
-        """Track status freshness; True if this state is a new sample."""
-        if state is None:
-            self._stale += 1
-            return False
-        key = (state.t, state.counter)
-        if key == self._last_key:
-            self._stale += 1
-            return False
-        self._last_key = key
-        self._stale = 0
-        return True
-
     def _check(self, tau: float, state: HandwheelState | None) -> tuple[FaultKind, str] | None:
         """The first violated protection this tick, or None."""
-        fresh = self._observe(state)
-        if not fresh and self._stale >= self._deadline:
+        if self._stale >= self._deadline:
             return FaultKind.STALE_STATUS, f"no fresh handwheel status for {self._stale} ticks"
         if state is None:
             return None if math.isfinite(tau) else (FaultKind.BAD_REQUEST, f"the law returned {tau!r}")
-        if state.faults & LATCHING_DEVICE_FAULTS:
-            flags = Fault(state.faults & LATCHING_DEVICE_FAULTS)
+        faults = state.faults
+        if faults and _int_and(faults, _LATCHING_MASK):
+            flags = Fault(_int_and(faults, _LATCHING_MASK))
             return FaultKind.DEVICE_FAULT, f"the device reported {flags!r}"
         theta, omega = state.theta, state.omega
-        if not (math.isfinite(theta) and math.isfinite(omega)):
+        if not (_isfinite(theta) and _isfinite(omega)):
             return FaultKind.BAD_STATUS, f"the status held theta={theta!r}, omega={omega!r}"
-        if not math.isfinite(tau):
+        if not _isfinite(tau):
             return FaultKind.BAD_REQUEST, f"the law returned {tau!r}"
-        if abs(tau) > self._fault_tau:
+        if tau > self._fault_tau or tau < -self._fault_tau:
             return FaultKind.OVER_LIMIT, f"the law asked for {tau:.3g} N*m (fault limit {self._fault_tau:g})"
-        if abs(omega) >= self._latch_speed:
+        if omega >= self._latch_speed or omega <= -self._latch_speed:
             return FaultKind.SPEED_RUNAWAY, f"the wheel turned at {omega:.3g} rad/s (latch {self._latch_speed:g})"
-        if abs(theta) > self._cutoff:
+        if theta > self._cutoff or theta < -self._cutoff:
             return FaultKind.BEYOND_LOCK, f"the wheel reached {theta:.3g} rad, beyond the cut-off {self._cutoff:.3g}"
         return None
+
+
+# Phases as plain ints on the tick path (IntEnum comparisons and lookups cost time every tick).
+_DISARMED, _WAITING, _RAMPING, _RUNNING, _LATCHED = (int(p) for p in Phase)
+_LATCHING_MASK = int(LATCHING_DEVICE_FAULTS)
+_int_and = int.__and__  # IntFlag's own & builds a new flag object: ten times slower
+_isfinite = math.isfinite

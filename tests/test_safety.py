@@ -51,7 +51,7 @@ requests = st.one_of(
 )
 ticks = st.tuples(
     requests,
-    st.floats(-2.5, 2.5),  # theta: beyond the default cut-off of 2.194 rad sometimes
+    st.floats(-2.7, 2.7),  # theta: beyond the default cut-off of 2.356 rad sometimes
     st.floats(-25.0, 25.0),  # omega: beyond the latch speed sometimes
     st.sampled_from([Fault.NONE] * 8 + [Fault.NOT_ARMED, Fault.WATCHDOG, Fault.BUS]),
     st.integers(0, 30),  # < 2: the status is stale this tick; == 2: the operator re-arms
@@ -127,7 +127,7 @@ HOST_REACTION_TICKS = 3  # issue 3: host-side reaction within 3 ticks
         (FaultKind.BAD_REQUEST, math.inf, dict(), 1),
         (FaultKind.OVER_LIMIT, 16.01, dict(), 1),
         (FaultKind.SPEED_RUNAWAY, 1.0, dict(omega=-20.0), 1),
-        (FaultKind.BEYOND_LOCK, 1.0, dict(theta=2 * math.pi / 3 + 0.1001), 1),
+        (FaultKind.BEYOND_LOCK, 1.0, dict(theta=2 * math.pi / 3 + math.radians(15.01)), 1),
         (FaultKind.BAD_STATUS, 1.0, dict(theta=math.nan), 1),
         (FaultKind.DEVICE_FAULT, 1.0, dict(faults=Fault.WATCHDOG), 1),
     ],
@@ -298,7 +298,7 @@ def test_limits_follow_the_walls():
 
 def test_paper_wall_is_passive_at_1ms():
     check_wall_passivity(K_LOCK, 0.0, DT, J, B)
-    check_wall_passivity(K_LOCK, 0.2, DT, J, B, max_torque_nm=8.0, cutoff_margin=0.1)
+    check_wall_passivity(K_LOCK, 0.2, DT, J, B, max_torque_nm=8.0, cutoff_margin=math.radians(15))
 
 
 @pytest.mark.parametrize(
@@ -315,9 +315,10 @@ def test_active_or_unstable_wall_is_refused(k, wall_b, dt, phrase):
         check_wall_passivity(k, wall_b, dt, J, B)
 
 
-def test_wall_beyond_the_torque_limit_is_refused():
-    with pytest.raises(ParameterError, match="above safety.max_torque_nm"):
-        check_wall_passivity(K_LOCK, 0.0, DT, J, B, max_torque_nm=8.0, cutoff_margin=0.2)
+def test_wall_short_of_the_torque_limit_is_refused():
+    check_wall_passivity(K_LOCK, 0.0, DT, J, B, max_torque_nm=8.0, cutoff_margin=0.16)  # 8.0 N*m
+    with pytest.raises(ParameterError, match="below safety.max_torque_nm 8"):
+        check_wall_passivity(K_LOCK, 0.0, DT, J, B, max_torque_nm=8.0, cutoff_margin=0.1)
 
 
 def _wall_bounce_peak(k: float, ticks: int = 3000) -> tuple[float, float]:

@@ -17,6 +17,12 @@ from conditions.handwheel import HandwheelParams, handwheel_step
 from protocol.handwheel.base import Fault, Handwheel, HandTorque, HandwheelState
 
 
+_NOT_ARMED, _ESTOP, _OVER_TORQUE = int(Fault.NOT_ARMED), int(Fault.ESTOP), int(Fault.OVER_TORQUE)
+# Every combination the simulated wheel reports, built once: constructing a Fault per read is slow.
+_REPORTED = _NOT_ARMED | _ESTOP | _OVER_TORQUE
+_FLAGS = {bits: Fault(bits) for bits in range(_REPORTED + 1) if not bits & ~_REPORTED}
+
+
 class SimulatedHandwheel(Handwheel):
     """An in-process handwheel with a simulated hand on it."""
 
@@ -53,14 +59,8 @@ class SimulatedHandwheel(Handwheel):
     def read(self) -> HandwheelState | None:
         if not self.connected:
             return None
-        faults = Fault.NONE
-        if not self.enabled:
-            faults |= Fault.NOT_ARMED
-        if self.estopped:
-            faults |= Fault.ESTOP
-        if self.clipped:
-            faults |= Fault.OVER_TORQUE
-        return HandwheelState(self.t, self.theta, self.omega, math.nan, faults, self.counter)
+        bits = (0 if self.enabled else _NOT_ARMED) | (_ESTOP if self.estopped else 0) | (_OVER_TORQUE if self.clipped else 0)
+        return HandwheelState(self.t, self.theta, self.omega, math.nan, _FLAGS[bits], self.counter)
 
     def command(self, tau: float) -> None:
         if not math.isfinite(tau):
