@@ -32,3 +32,6 @@ def open_driver(name: str, options: Mapping[str, Any] | None = None) -> Handwhee
     if name not in DRIVERS:
         raise StudyError(f"unknown handwheel driver {name!r}; known drivers: {', '.join(sorted(DRIVERS))}")
     return _factory(name)(dict(options or {}))
+
+
+DRIVERS["can"] = "protocol.handwheel.can:open_can"
