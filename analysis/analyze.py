@@ -18,6 +18,9 @@ from study.errors import StudyError
 SUBJECT_DIR = re.compile(r"^sub-[A-Za-z0-9]+$")
 NEAR_WALL = math.radians(5.0)  # the wall-contact figure shows the last 5 degrees before the lock and beyond
 EVALUATION = "evaluation_chart"
+OUTPUT_NAMES = ("stats.json", "descriptives.tsv", "report.html", f"{EVALUATION}.png", f"{EVALUATION}.svg",
+                "paired_ratings.png", "metrics.tsv", "metric_rating_correlations.tsv", "torque_angle_loops.png",
+                "return_trajectories.png", "wall_contact.png", "ratings.tsv")
 
 
 @dataclass
@@ -65,8 +68,9 @@ def check_out_dir(out: Path, protected: list[Path]) -> Path:
         raise StudyError(f"the output {out} is a study folder; choose another (the default is "
                          "<study>/derivatives/analysis)")
     for p in protected:
-        if p.resolve().parent == out:
-            raise StudyError(f"the output folder {out} holds the input {p.name}; choose another folder")
+        if p.resolve().parent == out and p.name in OUTPUT_NAMES:
+            raise StudyError(f"the analysis would overwrite its input {p} (an output has that name); "
+                             "choose another output folder")
     return out
 
 
