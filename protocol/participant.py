@@ -3,7 +3,10 @@
 The driver model is an arm impedance around a delayed intention: the participant reads the trial's
 plan (track a target, hold, let go, push into the wall) with a reaction delay, and the arm pulls
 the wheel towards the intended angle like a spring and damper (PD), saturated at the hand's
-strength, plus a small physiological tremor (band-limited noise, 8-12 Hz).
+strength, plus a small physiological tremor (band-limited noise, 8-12 Hz). A periodic target
+(a sweep) is anticipated, as in pursuit tracking, so it is followed without the reaction delay;
+turning to a lock the arm braces (stiffer, stronger) to push the wheel to the intended angle a
+little past the lock.
 
 The rater turns objective measures of the trials this participant felt into 1-10 ratings. It
 never sees the condition id: only the trials' summary measures and the closeness of the
@@ -37,6 +40,7 @@ class HandPlan:
 
     mode: HandMode
     target: float = 0.0  # intended handwheel angle [rad]
+    predictable: bool = False  # a periodic target on the screen: the driver anticipates it (no lag)
 
 
 # A trial plan: time since the trial started [s] -> what the hand should do then.
@@ -50,14 +54,16 @@ class DriverModelParams:
     reaction_delay_s: float = 0.15  # visual-motor reaction delay
     arm_stiffness: float = 25.0  # N*m/rad, arm impedance while holding the wheel
     arm_damping: float = 0.8  # N*m*s/rad
-    max_torque: float = 6.0  # N*m, the hand's strength for steering
-    push_torque: float = 3.0  # N*m, how hard the hand pushes into a lock
+    max_torque: float = 6.0  # N*m, the hand's torque while tracking a target
+    push_stiffness: float = 80.0  # N*m/rad, the braced arm turning to a lock
+    push_torque: float = 10.0  # N*m, the most the hand pushes towards a lock
     tremor_rms: float = 0.02  # N*m, physiological tremor
     tremor_low_hz: float = 8.0
     tremor_high_hz: float = 12.0
 
     def __post_init__(self) -> None:
-        for name in ("reaction_delay_s", "arm_stiffness", "arm_damping", "max_torque", "push_torque", "tremor_rms"):
+        for name in ("reaction_delay_s", "arm_stiffness", "arm_damping", "max_torque", "push_stiffness", "push_torque",
+                     "tremor_rms"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise ValueError(f"participant.{name} must be a finite number >= 0, got {value!r}")
@@ -108,11 +114,16 @@ class HandModel:
         elapsed = t - self._t0
         p = self.params
         intent = self.plan(max(elapsed - p.reaction_delay_s, 0.0))
+        if intent.predictable:  # pursuit of a periodic target: the delay is anticipated away
+            intent = self.plan(elapsed)
         if intent.mode is HandMode.OFF:
             return 0.0
         i = min(int(round(elapsed / self.dt)), len(self._tremor) - 1)
-        pull = p.arm_stiffness * (intent.target - theta) - p.arm_damping * omega
-        cap = p.push_torque if intent.mode is HandMode.PUSH else p.max_torque
+        if intent.mode is HandMode.PUSH:
+            stiffness, cap = p.push_stiffness, p.push_torque
+        else:
+            stiffness, cap = p.arm_stiffness, p.max_torque
+        pull = stiffness * (intent.target - theta) - p.arm_damping * omega
         return max(-cap, min(cap, pull)) + self._tremor[i]
 
 

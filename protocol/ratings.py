@@ -14,17 +14,10 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
+from study.config import Factor  # one rating factor: id (the data's), label, question
+
 # SAE J1441-style verbal anchors for a 1-10 scale (the shipped configuration gives its own).
 J1441_ANCHORS = ((1, 2, "very poor"), (3, 4, "poor"), (5, 6, "borderline"), (7, 8, "good"), (9, 10, "excellent"))
-
-
-@dataclass(frozen=True)
-class Factor:
-    """One rating factor: its id in the data, a short label and the question read to the subject."""
-
-    id: str
-    label: str
-    question: str
 
 
 @dataclass(frozen=True)

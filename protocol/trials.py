@@ -173,7 +173,7 @@ class LockTrial(Trial):
     side: float = 1.0  # +1 left, -1 right
     lock_angle: float = 120 * DEG  # the configured lock [rad] (positive)
     ramp_speed: float = 90 * DEG
-    beyond: float = 15 * DEG  # how far past the lock the participant intends to push [rad]
+    beyond: float = 5 * DEG  # how far past the lock the participant intends to push [rad]
     hold_s: float = 1.0
 
     @property
@@ -184,11 +184,9 @@ class LockTrial(Trial):
         return f"turn {'left' if self.side > 0 else 'right'} to the lock and push gently"
 
     def plan(self, t: float) -> HandPlan:
-        reach = min(t * self.ramp_speed, self.lock_angle + self.beyond)
         if t >= self.approach_s + self.hold_s:
             return HandPlan(HandMode.OFF)
-        mode = HandMode.PUSH if reach >= self.lock_angle else HandMode.TRACK
-        return HandPlan(mode, self.side * reach)
+        return HandPlan(HandMode.PUSH, self.side * min(t * self.ramp_speed, self.lock_angle + self.beyond))
 
     def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
         return wall_measures(columns["theta"], columns["tau_law"], self.side, lock_angle)
@@ -235,7 +233,7 @@ class SweepTrial(Trial):
         return f"follow the target ({self.frequency_hz:g} Hz)"
 
     def plan(self, t: float) -> HandPlan:
-        return HandPlan(HandMode.TRACK, self.target_angle(t))
+        return HandPlan(HandMode.TRACK, self.target_angle(t), predictable=True)
 
     def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
         theta, target = columns["theta"], columns["target"]

@@ -1,0 +1,608 @@
+"""The session runner: one subject's session, every condition in its order, resumable after any stop.
+
+For each condition of the subject's order: the trials of `protocol.trials` (familiarisation,
+returns, locks, sweeps) through the control loop, then the ratings. The journal is the source of
+truth: every event is fsynced before the runner goes on, telemetry files are written before the
+`trial_ended` that names them, and the tables are derived from the journal. A session that was
+interrupted (kill -9, power cut, e-stop, exception) is resumed at a trial boundary: completed and
+skipped trials and given ratings are kept exactly once, an interrupted trial runs again as its next
+attempt (a new telemetry file, the old one is never touched), and a changed configuration refuses
+the resume.
+
+Safety: the whole configuration is validated (laws, plant, walls, limits, wall passivity) before
+the driver is opened; every trial arms a fresh supervisor (soft start) and the loop sends zero
+torque on every way out; the session runs inside `zero_torque_on_exit`, which turns SIGTERM and
+SIGHUP into an orderly stop with the wheel limp. A latched fault ends the trial: on a real wheel
+the session waits until the operator re-arms (or aborts), with a simulated wheel the trial is
+marked failed and re-run as the next attempt.
+
+Determinism: with the in-process simulated wheel a trial is a pure function of the configuration
+and the seeds recorded in its `trial_started` event (fresh plant and supervisor, wheel reset to
+rest at centre, simulated clock), which is what `study replay --check` verifies.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from protocol.console import Console
+from protocol.participant import DriverModelParams, HandModel, Rater, derive_seed
+from protocol.ratings import Answer, PromptClosed, collect_ratings, from_config
+from protocol.trials import SweepTrial, Trial, build_trials
+from study.errors import StudyError
+
+DONE = ("completed", "skipped")  # trial statuses that are not run again
+UPDATE_EVERY = 20  # ticks between console updates and key polls (50 Hz at 1 kHz)
+
+
+@dataclass
+class RunRequest:
+    """What `study run` asks for (validated by `SessionRunner` before anything touches the wheel)."""
+
+    subject: str
+    session: int | str = 1
+    study_dir: Path | None = None  # default data/<study name>
+    config_path: Path | None = None  # default the shipped configuration
+    handwheel: str = "sim"
+    driver_options: dict[str, Any] = field(default_factory=dict)
+    participant: str = "simulated"  # or "human"
+    speed: float | None = 1.0  # pace of simulated wheels: x real time, None = as fast as possible
+    order: list[str] | None = None  # an override of the counterbalanced order ...
+    order_reason: str | None = None  # ... with its reason (required with an override)
+    max_attempts: int = 3  # attempts of one trial on a simulated wheel before it is left failed
+    can_log_format: str = "blf"  # raw CAN frame log: blf, asc or log (candump)
+
+
+@dataclass
+class Plan:
+    """A session's fixed choices, from its `session_started` event."""
+
+    order: list[str]
+    codes: dict[str, str]  # condition id -> code shown
+    seed: int
+    slot: Any = None
+
+
+class OperatorAbort(Exception):
+    """The operator aborted the session."""
+
+
+def utc_iso(t: float | None = None) -> str:
+    when = datetime.now(timezone.utc) if t is None else datetime.fromtimestamp(t, timezone.utc)
+    return when.isoformat(timespec="microseconds")
+
+
+def trial_seed(session_seed: int, condition: str, trial_id: str, attempt: int) -> int:
+    """The seed of one trial attempt (its participant's tremor and anything else random)."""
+    return derive_seed(session_seed, condition, trial_id, attempt)
+
+
+def profile_error(tau: np.ndarray, reference: np.ndarray) -> float:
+    """Normalised RMS difference of a torque trace from the reference trace on the same motion."""
+    ok = np.isfinite(tau) & np.isfinite(reference)
+    if ok.sum() < 2:
+        return math.nan
+    scale = float(np.sqrt(np.mean(reference[ok] ** 2)))
+    return float(np.sqrt(np.mean((tau[ok] - reference[ok]) ** 2)) / scale) if scale > 0 else math.nan
+
+
+def reference_torque(law, columns: Mapping[str, np.ndarray], speed_mps: float) -> np.ndarray:
+    """A law's torque evaluated on recorded motion (theta, omega and the measured roadwheel current)."""
+    from conditions.laws.base import LawInput
+
+    torque = law.torque
+    return np.array([
+        torque(LawInput(th, om, cu, speed_mps)) if th == th else math.nan
+        for th, om, cu in zip(columns["theta"].tolist(), columns["omega"].tolist(),
+                              columns["current_measured"].tolist())
+    ])  # fmt: skip
+
+
+class Setup:
+    """Everything built from a validated configuration: laws, plant parameters, limits, trials."""
+
+    def __init__(self, config) -> None:
+        self.config = config
+        self.mapping = config.to_mapping()
+        self.plant_params = config.plant_params()
+        self.dt = float(self.plant_params.dt)
+        self.limits = config.safety_limits()
+        self.laws = {cid: config.make_law(cid) for cid in config.conditions.ids}
+        self.speed_mps = config.speed_mps
+        self.lock_angle = math.radians(config.lock_angle_deg)
+        self.trials = build_trials(self.mapping["trials"], self.lock_angle)
+        self.factors, self.scale, self.allow_change = from_config(self.mapping["ratings"])
+        self._reference = None
+
+    @property
+    def reference(self):
+        """The hydraulic-power-steering reference law (what 'realistic' is measured against)."""
+        if self._reference is None:
+            from conditions.laws import make_law
+
+            self._reference = make_law("hps", None, walls=self.config.wall_params())
+        return self._reference
+
+    def plant(self):
+        from conditions.roadwheel import RoadwheelPlant
+
+        return RoadwheelPlant(self.plant_params)
+
+    def supervisor(self, on_fault=None):
+        from protocol.safety import SafetySupervisor
+
+        return SafetySupervisor(self.limits, self.dt, on_fault=on_fault)
+
+    def clock(self, realtime: bool, speed: float | None):
+        from protocol.clock import RealTimeClock, SimulatedClock
+
+        return RealTimeClock(self.dt) if realtime else SimulatedClock(self.dt, speed=speed)
+
+    def run_trial(self, driver, condition: str, trial: Trial, seed: int, clock, *, on_fault=None, watch=None):
+        """One trial attempt through the control loop: (telemetry, supervisor).
+
+        A fresh plant and supervisor, the wheel reset to rest at centre where it can be, the
+        simulated participant's hand on a simulated wheel, soft-start arming, and the trial's
+        target recorded each tick. The run ends early when the supervisor latches or `watch(ctx)`
+        (the console's hook) returns True. With a simulated wheel and clock this is a pure
+        function of (configuration, condition, trial, seed): replay relies on it.
+        """
+        from protocol.loop import ControlLoop
+
+        supervisor = self.supervisor(on_fault)
+        if hasattr(driver, "reset"):
+            driver.reset(0.0, 0.0, t=0.0)
+            if hasattr(driver, "hand_torque"):
+                driver.hand_torque = math.nan  # no hand torque carried over from the previous trial
+        if driver.simulated:
+            driver.attach_hand(HandModel(DriverModelParams(), trial.plan, seed=seed, duration_s=trial.duration_s,
+                                         dt=self.dt))
+        loop = ControlLoop(driver, self.plant(), self.laws[condition], supervisor, clock, speed_mps=self.speed_mps)
+        target_angle = trial.target_angle
+
+        def on_tick(ctx) -> bool:
+            ctx.target = target_angle(ctx.t)
+            if watch is not None and watch(ctx):
+                return True
+            return supervisor.latched is not None
+
+        driver.arm()
+        supervisor.arm(0.0)
+        try:
+            telemetry = loop.run(trial.duration_s, on_tick=on_tick)
+        finally:
+            if driver.simulated:
+                driver.attach_hand(None)
+        return telemetry, supervisor
+
+    def summarize(self, trial: Trial, columns: Mapping[str, np.ndarray]) -> dict:
+        """The trial's measures, plus for sweeps the profile's distance from the HPS reference."""
+        summary = trial.summarize(columns, self.lock_angle)
+        if isinstance(trial, SweepTrial):
+            ref = reference_torque(self.reference, columns, self.speed_mps)
+            summary["hps_profile_error"] = profile_error(columns["tau_law"], ref)
+        return summary
+
+
+def rater_measures(summaries: list[tuple[str, dict]]) -> dict[str, list[float]]:
+    """The rater's inputs from a condition's (trial_type, summary) pairs."""
+    out: dict[str, list[float]] = {k: [] for k in
+                                   ("profile_error", "residual_deg", "return_time_s", "overshoot_deg",
+                                    "oscillations", "wall_stiffness")}  # fmt: skip
+
+    def num(x):
+        return math.nan if x is None else float(x)
+
+    for kind, s in summaries:
+        if kind == "return":
+            for key in ("residual_deg", "return_time_s", "overshoot_deg", "oscillations"):
+                out[key].append(num(s.get(key)))
+        elif kind == "lock":
+            out["wall_stiffness"].append(num(s.get("wall_stiffness")))
+        elif kind == "sweep":
+            out["profile_error"].append(num(s.get("hps_profile_error")))
+    return out
+
+
+class SessionRunner:
+    """Runs (or resumes) one subject's session; `run()` returns the exit status (0 = completed)."""
+
+    def __init__(self, request: RunRequest, console: Console) -> None:
+        from study.config import load_config
+        from study.store import StudyPaths, check_subject, session_label
+
+        self.request = request
+        self.console = console
+        if request.participant not in ("human", "simulated"):
+            raise StudyError(f"--participant must be human or simulated, got {request.participant!r}")
+        if request.speed is not None and not (math.isfinite(request.speed) and request.speed > 0):
+            raise StudyError(f"--speed must be a positive factor or 'max', got {request.speed!r}")
+        check_subject(request.subject)
+        session_label(request.session)
+        self.config = load_config(request.config_path)
+        try:
+            self.setup = Setup(self.config)  # the laws, plant, walls and limits: all checked before the wheel
+        except ImportError as exc:  # pragma: no cover - a broken installation
+            raise StudyError(f"the installation is incomplete: {exc}") from None
+        ids = list(self.config.conditions.ids)
+        if request.order is not None:
+            if sorted(request.order) != sorted(ids):
+                raise StudyError(f"--order must list each condition once ({', '.join(ids)}), got {','.join(request.order)}")
+            if not (request.order_reason or "").strip():
+                raise StudyError("--order needs --order-reason: an override of the counterbalanced order is recorded with its reason")
+        elif request.order_reason:
+            raise StudyError("--order-reason is only used with --order")
+        study_dir = Path(request.study_dir) if request.study_dir else Path("data") / self.config.study.name
+        self.study = StudyPaths(study_dir)
+        self.paths = self.study.session(request.subject, request.session)
+        self.simulated_participant = request.participant == "simulated"
+        self.journal = None
+        self.driver = None
+        self.realtime = False
+
+    # ------------------------------------------------------------------ journal helpers
+    def log(self, event: str, **fields: Any) -> dict:
+        return self.journal.append({"event": event, **fields})
+
+    def data(self, event: str, **fields: Any) -> dict:
+        """A data event, marked simulated when the wheel or the participant is."""
+        return self.log(event, **fields, simulated=self.simulated)
+
+    # ------------------------------------------------------------------ the session
+    def run(self) -> int:
+        from study.store import init_study, session_status
+
+        status = session_status(self.paths)
+        if status in ("completed", "aborted"):
+            from study.store import create_session
+
+            create_session(self.study, self.paths.subject, self.paths.session)  # refuses in one sentence
+        self.driver = self._open_driver()
+        self.simulated = bool(self.driver.simulated or self.simulated_participant)
+        self.realtime = not self.driver.lockstep  # a free-running device is paced by the wall clock
+        if self.simulated_participant and not self.driver.simulated:
+            self.driver.close()
+            raise StudyError("--participant simulated needs a simulated handwheel: a real wheel is held by a person")
+        init_study(self.study.dir, name=self.config.study.name, description=self.config.study.description,
+                   pilot=self.config.study.pilot, simulated=self.simulated)
+        try:
+            if status == "new":
+                plan, done = self._start()
+            else:
+                plan, done = self._resume()
+            return self._run_conditions(plan, done)
+        finally:
+            if self.journal is not None:
+                self.journal.close()
+            self.driver.close()
+
+    def _open_driver(self):
+        from protocol.handwheel.registry import open_driver
+
+        options = dict(self.request.driver_options)
+        options.setdefault("params", self.setup.plant_params.handwheel)
+        options.setdefault("dt", self.setup.dt)
+        if self.request.handwheel == "can":
+            from protocol.handwheel.canbus import free_log_path
+
+            options.setdefault("log_path", free_log_path(self.paths.can_log_file(self.request.can_log_format)))
+        return open_driver(self.request.handwheel, options)
+
+    def _start(self) -> tuple[Plan, dict]:
+        from protocol import schedule
+        from study import provenance
+        from study.journal import Journal
+        from study.store import create_session, write_session_info
+
+        create_session(self.study, self.paths.subject, self.paths.session)
+        cfg = self.config
+        assignment = schedule.assign(self.study, self.paths.subject, self.paths.session,
+                                     conditions=list(cfg.conditions.ids), study_seed=cfg.study.seed,
+                                     order=self.request.order, reason=self.request.order_reason)
+        codes = schedule.condition_codes(list(cfg.conditions.ids), list(cfg.conditions.codes), assignment.seed,
+                                         cfg.conditions.code_assignment)
+        plan = Plan(list(assignment.order), codes, int(assignment.seed), getattr(assignment, "slot", None))
+        info = provenance.collect(cfg, self.driver.settings(), simulated_handwheel=bool(self.driver.simulated),
+                                  simulated_participant=self.simulated_participant, session_seed=plan.seed)
+        info.update(self._session_fields(plan, "interrupted"))
+        write_session_info(self.paths, info)
+        self.journal = Journal(self.paths.journal)
+        self.data("session_started", subject=self.paths.subject, session=self.paths.session,
+                  config_sha256=cfg.sha256, seed=plan.seed, order=plan.order, codes=plan.codes, slot=plan.slot,
+                  simulated_handwheel=bool(self.driver.simulated), simulated_participant=self.simulated_participant,
+                  participant=self.request.participant, driver=self.request.handwheel, attempt=1)
+        if self.request.order is not None:
+            self.data("order_override", order=plan.order, reason=self.request.order_reason)
+        self.console.say(f"{self.paths.subject} {self.paths.session}: new session, order "
+                         f"{' '.join(plan.codes[c] for c in plan.order)} (codes as shown to the subject).")
+        return plan, {"trials": {}, "attempts": {}, "ratings": {}, "summaries": {}}
+
+    def _session_fields(self, plan: Plan, status: str) -> dict:
+        return {
+            "participant_id": self.paths.subject,
+            "session": self.paths.session,
+            "status": status,
+            "order": plan.order,
+            "codes": plan.codes,
+            "seed": plan.seed,
+            "slot": plan.slot,
+            "participant": self.request.participant,
+            "simulated_handwheel": bool(self.driver.simulated),
+            "simulated_participant": self.simulated_participant,
+            "simulated": self.simulated,
+            "pilot": self.config.study.pilot,
+        }
+
+    def _resume(self) -> tuple[Plan, dict]:
+        from study.journal import Journal, read_journal
+
+        state = read_journal(self.paths.journal)
+        started = next((e for e in state.events if e["event"] == "session_started"), None)
+        if started is None:
+            raise StudyError(f"{self.paths.journal} has no session_started event, so the session cannot be resumed")
+        if started["config_sha256"] != self.config.sha256:
+            raise StudyError(
+                f"{self.paths.subject} {self.paths.session} was started with another configuration "
+                f"(sha256 {started['config_sha256'][:12]}, now {self.config.sha256[:12]}); resume it with the "
+                "configuration it started with (its text is in session.json)"
+            )
+        if bool(started.get("simulated_participant")) != self.simulated_participant:
+            raise StudyError(f"{self.paths.subject} {self.paths.session} was started with --participant "
+                             f"{started.get('participant')}; resume it the same way")
+        if self.request.order is not None and list(self.request.order) != list(started["order"]):
+            raise StudyError("--order cannot change the order of a session that has started; it keeps "
+                             f"{','.join(started['order'])}")
+        self.journal = Journal.open_for_resume(self.paths.journal)
+        events = read_journal(self.paths.journal).events
+        done = progress(events)
+        plan = Plan(list(started["order"]), dict(started["codes"]), int(started["seed"]), started.get("slot"))
+        self.data("session_resumed", from_seq=state.last_seq, config_sha256=self.config.sha256,
+                  truncated_tail=state.truncated_tail, bad_lines=state.bad_lines)
+        n_done = sum(len(v) for v in done["trials"].values())
+        self.console.say(f"{self.paths.subject} {self.paths.session}: resuming after {n_done} finished trials.")
+        return plan, done
+
+    def _run_conditions(self, plan: Plan, done: dict) -> int:
+        from protocol.loop import zero_torque_on_exit
+        from study.store import ensure_dir
+
+        total = len(plan.order) * len(self.setup.trials)
+        index = 0
+        self.console.status.subject, self.console.status.session = self.paths.subject, self.paths.session
+        try:
+            with zero_torque_on_exit(self.driver):
+                if self.request.handwheel == "can":
+                    ensure_dir(self.paths.can_log_dir)
+                self.driver.connect()
+                for block, condition in enumerate(plan.order, start=1):
+                    code = plan.codes[condition]
+                    finished = done["trials"].setdefault(condition, set())
+                    summaries = done["summaries"].setdefault(condition, {})
+                    for trial in self.setup.trials:
+                        index += 1
+                        if trial.trial_id in finished:
+                            continue
+                        status, summary = self._run_until_done(plan, done, condition, code, block, trial, index, total)
+                        if status in DONE:
+                            finished.add(trial.trial_id)
+                            if status == "completed":
+                                summaries[trial.trial_id] = (trial.trial_type, summary)
+                    self._ratings(plan, condition, code, done["ratings"].setdefault(condition, {}),
+                                  list(summaries.values()))
+        except OperatorAbort as exc:
+            self._finish(plan, "aborted", str(exc))
+            return 1
+        self._finish(plan, "completed")
+        return 0
+
+    def _run_until_done(self, plan, done, condition, code, block, trial, index, total) -> tuple[str, dict]:
+        attempts = done["attempts"]
+        key = (condition, trial.trial_id)
+        failures = 0
+        while True:
+            attempt = attempts.get(key, 0) + 1
+            attempts[key] = attempt
+            status, reason, summary = self._run_trial(plan, condition, code, block, trial, attempt, index, total)
+            if status in DONE:
+                return status, summary
+            if status == "failed":
+                failures += 1
+                if self.driver.simulated:
+                    if failures >= self.request.max_attempts:
+                        self.console.say(f"    {trial.trial_id} failed {failures} times; it is left failed.")
+                        return status, summary
+                    continue
+                self._wait_for_rearm(reason)
+            elif status == "paused":
+                self._paused()
+            elif status == "aborted":
+                raise OperatorAbort(reason)
+
+    def _run_trial(self, plan, condition, code, block, trial, attempt, index, total) -> tuple[str, str, dict]:
+        from protocol.recorder import write_telemetry
+
+        seed = trial_seed(plan.seed, condition, trial.trial_id, attempt)
+        console = self.console
+        driver = self.driver
+        if not driver.simulated:
+            console.begin_trial(code, trial.trial_id, index, total, trial.instruction, trial.duration_s)
+            if not console.confirm("Ready? The subject has centred the wheel. Start the trial"):
+                return "paused", "the operator did not start the trial", {}
+        self.data("trial_started", condition=condition, code=code, block=block, trial_id=trial.trial_id,
+                  trial_type=trial.trial_type, target=trial.target, attempt=attempt, seed=seed,
+                  duration_s=trial.duration_s)
+        if driver.simulated:
+            console.begin_trial(code, trial.trial_id, index, total, trial.instruction, trial.duration_s)
+        faults: list = []
+
+        def on_fault(event) -> None:
+            faults.append(event)
+            self.data("fault", t=event.t, kind=str(getattr(event.kind, "value", event.kind)), detail=event.detail,
+                      condition=condition, trial_id=trial.trial_id, attempt=attempt)
+
+        action: list[str] = []
+        cue = trial.cue
+
+        def watch(ctx) -> bool:
+            """Console updates and operator keys, 50 times a second."""
+            if ctx.index % UPDATE_EVERY:
+                return False
+            state = ctx.state
+            if state is not None:
+                console.update(ctx.t, state.theta, ctx.tau_cmd, ctx.target, cue(ctx.t))
+            key = console.poll_key()
+            if key is None:
+                return False
+            action.append(key)
+            if key == "estop":
+                ctx.supervisor.estop(ctx.t, "operator e-stop key")
+                driver.estop()
+            return True
+
+        clock = self.setup.clock(self.realtime, self.request.speed)
+        telemetry, supervisor = self.setup.run_trial(driver, condition, trial, seed, clock, on_fault=on_fault,
+                                                     watch=watch)
+        columns = telemetry.to_columns()
+        status, reason = "completed", ""
+        if action:
+            status, reason = self._operator_action(action[0], trial)
+        elif supervisor.latched is not None:
+            status, reason = "failed", f"{supervisor.latched.kind}: {supervisor.latched.detail}"
+        elif telemetry.ended_early:
+            status, reason = "failed", "the trial ended early"
+        rel = self.paths.telemetry_file(condition, trial.trial_id, attempt)
+        write_telemetry(rel, columns, {
+            "participant_id": self.paths.subject, "session": self.paths.session, "condition": condition,
+            "code": code, "trial_id": trial.trial_id, "trial_type": trial.trial_type, "attempt": attempt,
+            "seed": seed, "dt": self.setup.dt, "simulated": self.simulated, "status": status,
+        })  # fmt: skip
+        summary = self.setup.summarize(trial, columns) if status == "completed" and telemetry.n else {}
+        stats = telemetry.summary()
+        journal_status = "aborted" if status == "paused" else status
+        self.data("trial_ended", condition=condition, trial_id=trial.trial_id, attempt=attempt,
+                  status=journal_status, reason=reason or None,
+                  telemetry=str(rel.relative_to(self.paths.dir)), n_samples=stats["n_samples"],
+                  overruns=stats["overruns"], lateness_p99_us=stats["lateness_p99_us"], summary=summary)
+        console.end_trial(journal_status, reason)
+        return status, reason, summary
+
+    def _operator_action(self, key: str, trial: Trial) -> tuple[str, str]:
+        if key == "estop":
+            self.data("estop", trial_id=trial.trial_id, reason="operator e-stop key")
+            return "failed", "operator e-stop"
+        if key == "pause":
+            return "paused", "paused by the operator"
+        if key == "skip":
+            while True:
+                reason = self.console.ask("Reason for skipping this trial: ")
+                if reason is None:
+                    return "skipped", "skipped by the operator (no reason given: input ended)"
+                if reason.strip():
+                    return "skipped", reason.strip()
+                self.console.say("A reason is required to skip a trial.")
+        return "aborted", "aborted by the operator"
+
+    def _paused(self) -> None:
+        self.data("pause")
+        answer = self.console.ask("Paused: the wheel is limp. Press Enter to resume or type 'a' to abort: ")
+        if answer is None or answer.strip().lower() in ("a", "abort"):
+            raise OperatorAbort("aborted by the operator while paused")
+        self.data("resume")
+
+    def _wait_for_rearm(self, reason: str) -> None:
+        self.console.say(f"FAULT: {reason}. The wheel is limp. Check the subject and the rig.")
+        while True:
+            answer = self.console.ask("Type 'r' to re-arm and repeat the trial, or 'a' to abort: ")
+            if answer is None or answer.strip().lower() in ("a", "abort"):
+                raise OperatorAbort(f"aborted by the operator after a fault ({reason})")
+            if answer.strip().lower() in ("r", "rearm", "re-arm"):
+                self.data("resume", reason=f"operator re-armed after: {reason}")
+                return
+
+    def _ratings(self, plan: Plan, condition: str, code: str, given: dict, summaries: list) -> None:
+        setup = self.setup
+        if all(f.id in given for f in setup.factors):
+            return
+        scale = setup.scale
+
+        def record(answer: Answer) -> None:
+            self.data("rating", condition=condition, code=code, factor=answer.factor, rating=answer.rating,
+                      scale_min=scale.low, scale_max=scale.high, previous=answer.previous,
+                      prompt_started=utc_iso(answer.prompt_started), answered=utc_iso(answer.answered))
+            given[answer.factor] = answer.rating
+
+        if self.simulated_participant:
+            rater = Rater(derive_seed(plan.seed, "rater"))
+            values = rater.rate(code, rater_measures(summaries), [f.id for f in setup.factors], (scale.low, scale.high))
+            answers = iter([str(values[f.id]) for f in setup.factors if f.id not in given])
+
+            def ask(prompt: str) -> str:
+                return next(answers, "")  # then Enter: no change
+            say = self._quiet
+        else:
+            ask, say = self.console.ask, self.console.say
+        try:
+            collect_ratings(setup.factors, scale, code, ask, say, record, allow_change=setup.allow_change,
+                            already=dict(given))
+        except PromptClosed as exc:
+            raise StudyError(f"{exc}; the answers so far are kept and `study run` with the same subject "
+                             "resumes at the missing ratings") from None
+        self.console.say(f"[{code}] rated: " + ", ".join(f"{f.id}={given[f.id]}" for f in setup.factors))
+
+    def _quiet(self, text: str) -> None:
+        """The simulated rater's prompt text is not echoed."""
+
+    def _finish(self, plan: Plan, status: str, reason: str = "") -> None:
+        from protocol import schedule
+        from protocol.recorder import write_tables
+        from study.journal import read_journal
+        from study.store import read_json, update_participants, write_session_info
+
+        if status == "completed":
+            self.data("session_completed")
+            schedule.confirm(self.study, self.paths.subject, self.paths.session)
+        else:
+            self.data("session_aborted", reason=reason)
+            schedule.release(self.study, self.paths.subject, self.paths.session)
+        write_tables(self.paths, read_journal(self.paths.journal).events)
+        info = read_json(self.paths.session_json)
+        info["status"] = status
+        write_session_info(self.paths, info)
+        update_participants(self.study)
+        self.console.say(f"{self.paths.subject} {self.paths.session}: session {status}"
+                         + (f" ({reason})" if reason else "") + f"; data in {self.paths.dir}")
+
+
+def progress(events: list[dict]) -> dict:
+    """What a journal says is done: finished trials, attempts so far, ratings given, trial summaries."""
+    trials: dict[str, set] = {}
+    attempts: dict[tuple[str, str], int] = {}
+    ratings: dict[str, dict[str, int]] = {}
+    summaries: dict[str, dict[str, tuple[str, dict]]] = {}
+    types: dict[tuple[str, str], str] = {}
+    for e in events:
+        kind = e["event"]
+        if kind == "trial_started":
+            key = (e["condition"], e["trial_id"])
+            attempts[key] = max(attempts.get(key, 0), int(e["attempt"]))
+            types[key] = e["trial_type"]
+        elif kind == "trial_ended" and e["status"] in DONE:
+            trials.setdefault(e["condition"], set()).add(e["trial_id"])
+            if e["status"] == "completed":
+                key = (e["condition"], e["trial_id"])
+                summaries.setdefault(e["condition"], {})[e["trial_id"]] = (types.get(key, ""), e.get("summary") or {})
+        elif kind == "rating":
+            ratings.setdefault(e["condition"], {})[e["factor"]] = int(e["rating"])
+    return {"trials": trials, "attempts": attempts, "ratings": ratings, "summaries": summaries}
+
+
+def run_session(request: RunRequest, console: Console) -> int:
+    """Validate, then run or resume the session; 0 when it completed, 1 when the operator aborted."""
+    return SessionRunner(request, console).run()

@@ -1,0 +1,143 @@
+"""`study demo`: the whole study against the simulated handwheel and simulated participants, then the analysis.
+
+The demo uses the shipped configuration with a short trial profile (`DEMO_TRIALS`): every trial
+type is kept (familiarisation, returns from both sides, both locks, sweeps from 0.1 to 2 Hz) but
+with fewer angles and frequencies and shorter holds, so six subjects finish in seconds. The
+profile is written as `study.toml` beside the data and recorded in every session's snapshot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from collections.abc import Mapping
+from typing import Any
+
+HELP = "Run the whole study with simulated handwheels and participants, then analyse it."
+
+#: The demo's trial profile (replaces [trials] of the shipped configuration).
+DEMO_TRIALS: dict[str, Any] = {
+    "familiarisation_s": 2.0,
+    "return": {"angles_deg": [45.0], "sides": ["left", "right"], "hold_s": 0.5, "record_s": 3.0,
+               "ramp_deg_s": 90.0, "repeats": 1},
+    "lock": {"sides": ["left", "right"], "hold_s": 0.5, "timeout_s": 5.0},
+    "sweep": {"frequencies_hz": [0.1, 0.5, 2.0], "amplitude_deg": 30.0, "cycles": 1.0, "min_duration_s": 1.0},
+}  # fmt: skip
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--out", default="data/demo", metavar="DIR", help="the demo study folder (default data/demo)")
+    p.add_argument("--subjects", type=int, default=6, metavar="N", help="number of simulated subjects (default 6)")
+    p.add_argument("--seed", type=int, default=None, metavar="N", help="the study seed (default the shipped one)")
+    p.add_argument("--json", action="store_true", help="print a JSON summary (folder, sessions, report) at the end")
+
+
+# ----------------------------------------------------------------------------- TOML output
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            raise ValueError(f"TOML cannot hold {value!r} here")
+        return repr(value)
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)  # a TOML basic string is a JSON string
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise ValueError(f"TOML writer: unsupported value {value!r}")
+
+
+def toml_dumps(mapping: Mapping[str, Any]) -> str:
+    """A nested mapping of tables, arrays of tables, lists and scalars as TOML text (tomllib reads it back)."""
+    lines: list[str] = []
+
+    def table(prefix: str, m: Mapping[str, Any]) -> None:
+        scalars = {k: v for k, v in m.items() if not isinstance(v, Mapping) and not _is_table_list(v)}
+        if prefix and (scalars or not m):
+            lines.append(f"[{prefix}]")
+        for k, v in scalars.items():
+            lines.append(f"{k} = {_toml_value(v)}")
+        for k, v in m.items():
+            name = f"{prefix}.{k}" if prefix else k
+            if isinstance(v, Mapping):
+                table(name, v)
+            elif _is_table_list(v):
+                for item in v:
+                    lines.append(f"[[{name}]]")
+                    for ik, iv in item.items():
+                        lines.append(f"{ik} = {_toml_value(iv)}")
+
+    table("", mapping)
+    return "\n".join(lines) + "\n"
+
+
+def _is_table_list(value: Any) -> bool:
+    return isinstance(value, (list, tuple)) and bool(value) and all(isinstance(v, Mapping) for v in value)
+
+
+def demo_mapping(seed: int | None = None) -> dict[str, Any]:
+    """The shipped configuration with the demo trial profile (and the seed, when given)."""
+    from study.config import default_mapping
+
+    mapping = default_mapping()
+    mapping["trials"] = json.loads(json.dumps(DEMO_TRIALS))
+    mapping["study"]["name"] = "sbw-steering-feel-demo"
+    if seed is not None:
+        mapping["study"]["seed"] = seed
+    return mapping
+
+
+# ----------------------------------------------------------------------------- the command
+
+
+def run(args: argparse.Namespace) -> int:
+    import time
+    from pathlib import Path
+
+    from protocol.console import Console
+    from protocol.session import RunRequest, run_session
+    from study.config import config_from_mapping
+    from study.errors import StudyError
+    from study.store import atomic_write_text, ensure_dir
+
+    if not 1 <= args.subjects <= 999:
+        raise StudyError(f"--subjects must be between 1 and 999, got {args.subjects}")
+    if args.seed is not None and not 0 <= args.seed < 2**63:
+        raise StudyError(f"--seed must be a whole number from 0 to 2**63-1, got {args.seed}")
+    out = Path(args.out)
+    config_file = out / "study.toml"
+    text = toml_dumps(demo_mapping(args.seed))
+    config_from_mapping(__import__("tomllib").loads(text), label="study.toml")  # validate before writing
+    if config_file.exists() and config_file.read_text(encoding="utf-8") != text:
+        raise StudyError(f"{out} holds a demo with another configuration; choose a new --out folder")
+    ensure_dir(out)
+    if not config_file.exists():
+        atomic_write_text(config_file, text)
+    started = time.perf_counter()
+    console = Console()
+    status: dict[str, int] = {}
+    for i in range(1, args.subjects + 1):
+        subject = f"sub-{i:02d}"
+        from study.store import StudyPaths, session_status
+
+        if session_status(StudyPaths(out).session(subject, 1)) == "completed":
+            status[subject] = 0
+            continue
+        request = RunRequest(subject=subject, session=1, study_dir=out, config_path=config_file,
+                             handwheel="sim", participant="simulated", speed=None)
+        status[subject] = run_session(request, console)
+    elapsed = time.perf_counter() - started
+    console.say(f"{args.subjects} simulated sessions in {elapsed:.1f} s; analysing {out} ...")
+    from analysis.analyze import analyze_study
+
+    report = analyze_study(out, echo=console.say).report
+    console.say(f"report: {report}")
+    if args.json:
+        print(json.dumps({"study_dir": str(out), "sessions": status, "report": str(report),
+                          "sessions_s": round(elapsed, 3)}))
+    return 0 if all(v == 0 for v in status.values()) else 1

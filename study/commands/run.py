@@ -1,0 +1,82 @@
+"""`study run`: one subject's session (resumes an interrupted one)."""
+
+from __future__ import annotations
+
+import argparse
+
+HELP = "Run one subject's session: every condition's trials and ratings (resumes an interrupted session)."
+
+
+def parse_speed(text: str) -> float | None:
+    """'max' -> None (as fast as possible), else a positive factor of real time."""
+    if text.strip().lower() == "max":
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a positive number or 'max', got {text!r}") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"must be a positive number or 'max', got {text!r}")
+    return value
+
+
+def parse_order(text: str) -> list[str]:
+    items = [s.strip() for s in text.split(",")]
+    if not all(items):
+        raise argparse.ArgumentTypeError(f"must be condition ids separated by commas, got {text!r}")
+    return items
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--subject", required=True, metavar="sub-LABEL", help="participant id, e.g. sub-01 (no names)")
+    p.add_argument("--session", default="1", metavar="N", help="session number (default 1)")
+    p.add_argument("--data", metavar="DIR", help="study folder (default data/<study name>)")
+    p.add_argument("--config", metavar="FILE", help="study configuration (default: the shipped study.toml)")
+    p.add_argument("--handwheel", default="sim", metavar="DRIVER", help="handwheel driver: sim or can (default sim)")
+    p.add_argument("--participant", default="human", choices=("human", "simulated"),
+                   help="who steers and rates: a person (ratings typed by the operator) or the simulated participant")
+    p.add_argument("--speed", default=1.0, type=parse_speed, metavar="FACTOR|max",
+                   help="pace of a simulated wheel: a factor of real time, or max (default 1)")
+    p.add_argument("--order", type=parse_order, metavar="ID,ID,ID",
+                   help="override the counterbalanced condition order (needs --order-reason)")
+    p.add_argument("--order-reason", metavar="TEXT", help="why the order was overridden (recorded)")
+    try:
+        from protocol.handwheel.canbus import add_bus_arguments
+    except ImportError:  # the CAN support is optional at parse time
+        return
+    add_bus_arguments(p)
+
+
+def request_from_args(args: argparse.Namespace):
+    """The RunRequest of parsed options (driver options for the CAN bus included)."""
+    from pathlib import Path
+
+    from protocol.session import RunRequest
+
+    options: dict = {}
+    if args.handwheel == "can":
+        from protocol.handwheel.canbus import bus_config_from_args
+
+        options.update(bus_config_from_args(args))
+    return RunRequest(
+        subject=args.subject,
+        session=args.session,
+        study_dir=Path(args.data) if args.data else None,
+        config_path=Path(args.config) if args.config else None,
+        handwheel=args.handwheel,
+        driver_options=options,
+        participant=args.participant,
+        speed=args.speed,
+        order=args.order,
+        order_reason=args.order_reason,
+        can_log_format=getattr(args, "can_log_format", "blf"),
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from protocol.console import open_console
+    from protocol.session import run_session
+
+    request = request_from_args(args)
+    with open_console() as console:
+        return run_session(request, console)
