@@ -24,8 +24,8 @@ class RoadwheelParams:
 
     PATH: ClassVar[str] = "plant.roadwheel"
 
-    inertia: float = num(0.02, gt=0, unit="kg m^2", source="assumed: kingpin inertia of both wheels / ratio^2 plus rotor")
-    damping: float = num(0.05, ge=0, unit="N m s/rad", source="assumed: small rack/actuator viscous loss")
+    inertia: float = num(0.019, gt=0, unit="kg m^2", source="paper (J_w of the steering system, from [13])")
+    damping: float = num(0.368, ge=0, unit="N m s/rad", source="paper (b_w of the steering system, from [13])")
     coulomb: float = num(0.3, ge=0, unit="N m", source="assumed: rack and actuator friction at the pinion")
     stiction: float = num(0.35, ge=0, unit="N m", source="assumed: break-away, >= coulomb")
     kp: float = num(5.5, ge=0, unit="N m/rad", source="paper (K_p)")

@@ -5,7 +5,7 @@ the PD controller drives the roadwheel towards the handwheel angle (saturated at
 limit); eq. (2) advances the roadwheel with stick/slip friction; eq. (5) gives the motor current,
 which the current-sensor model samples:
     tau_RW = sat(Kp*(theta_hw - theta_p) + Kd*(omega_hw - omega_p), +-tau_max)
-    J_r*dw_p/dt = tau_RW - b_r*w_p - tau_fr - tau_a,   tau_a = (t_p + t_c)*F_yf / N
+    J_r*dw_p/dt = tau_RW - b_r*w_p - tau_fr - tau_a - tau_ext,   tau_a = (t_p + t_c)*F_yf / N
     i = tau_RW / (Kt_out * eta)
 theta_p = N * delta is the roadwheel angle referred to the pinion; `theta_rw` reports delta.
 """
@@ -41,7 +41,7 @@ class RoadwheelPlant:
     __slots__ = (
         "params", "dt", "ratio", "kp", "kd", "tau_max", "inv_kt_eta", "contact", "rw",
         "vehicle", "sensor", "theta_p", "omega_p", "tau_rw", "tau_a", "current",
-        "current_measured", "error",
+        "current_measured", "error", "external_torque",
     )
 
     def __init__(self, params: PlantParams) -> None:
@@ -55,6 +55,7 @@ class RoadwheelPlant:
         self.rw = HandwheelParams(rw.inertia, rw.damping, rw.coulomb, rw.stiction)
         self.vehicle = SingleTrackVehicle(params.vehicle)
         self.sensor = CurrentSensor(params.sensor, params.dt)
+        self.external_torque = 0.0  # an extra load on the roadwheel [N m at the pinion], e.g. a rack-force test
         self.reset()
 
     def reset(self) -> None:
@@ -74,7 +75,9 @@ class RoadwheelPlant:
             tau = self.tau_max
         elif tau < -self.tau_max:
             tau = -self.tau_max
-        self.theta_p, self.omega_p = handwheel_step(self.rw, self.theta_p, self.omega_p, tau - tau_a, dt)
+        self.theta_p, self.omega_p = handwheel_step(
+            self.rw, self.theta_p, self.omega_p, tau - tau_a - self.external_torque, dt
+        )
         self.error, self.tau_rw, self.tau_a = err, tau, tau_a
         self.current = tau * self.inv_kt_eta
         self.current_measured = self.sensor.measure(self.current)
