@@ -106,6 +106,14 @@ def _numeric(column, *, where: str, first_line: int | None):
     return values
 
 
+def _text(column):
+    """Stripped strings (object dtype, fast to group), missing values kept as None."""
+    missing = column.isna()
+    out = column.astype(str).str.strip().astype(object)
+    out[missing] = None
+    return out
+
+
 def _where(i: int, first_line: int | None) -> str:
     return f"line {i + first_line}" if first_line is not None else f"row {i + 1}"
 
@@ -149,7 +157,7 @@ def check_ratings(df, *, scale: tuple[float, float] | None = None, conditions: l
     t = df.reset_index(drop=True).copy()
     t["_pos"] = range(len(t))
     for col in KEYS + ["session"]:
-        t[col] = t[col].astype("string").str.strip()
+        t[col] = _text(t[col])
     t["rating"] = _numeric(t["rating"], where="the ratings table", first_line=first_line)
 
     blank = t[KEYS].isna().any(axis=1) | (t[KEYS] == "").any(axis=1)
@@ -175,12 +183,11 @@ def check_ratings(df, *, scale: tuple[float, float] | None = None, conditions: l
             why[(p, c, f)] = f"{f} rating {_fmt(r)} for {c} outside the scale {_fmt(scale[0])}-{_fmt(scale[1])}"
         t = t[~out]
 
-    keep = []
-    for (p, c, f), group in t.groupby(KEYS, sort=False):
+    repeated = t.duplicated(KEYS, keep=False)
+    keep = list(t.index[~repeated])
+    for (p, c, f), group in t[repeated].groupby(KEYS, sort=False):
         lines = _wheres(group["_pos"], first_line)
-        if len(group) == 1:
-            keep.append(group.index[0])
-        elif group["rating"].nunique() == 1:
+        if group["rating"].nunique() == 1:
             problems.append(f"{p}'s {f} rating for {c} appears {len(group)} times with the same value "
                             f"({lines}); it is counted once.")
             keep.append(group.index[0])
@@ -189,7 +196,7 @@ def check_ratings(df, *, scale: tuple[float, float] | None = None, conditions: l
             problems.append(f"{p} has conflicting {f} ratings for {c} ({values}; {lines}); the cell is treated "
                             "as missing.")
             why[(p, c, f)] = f"conflicting {f} ratings for {c} ({values})"
-    t = t.loc[keep]
+    t = t.loc[sorted(keep)]
 
     present = set(map(tuple, t[KEYS].itertuples(index=False)))
     excluded: list[dict] = []
@@ -220,7 +227,5 @@ def check_ratings(df, *, scale: tuple[float, float] | None = None, conditions: l
     data["_p"] = data["participant_id"].map({p: i for i, p in enumerate(participants)})
     data["_c"] = data["condition"].map({c: i for i, c in enumerate(cond_order)})
     data = data.sort_values(["_f", "_p", "_c"]).drop(columns=["_f", "_p", "_c", "_pos"]).reset_index(drop=True)
-    for col in KEYS + ["session"]:
-        data[col] = data[col].astype(object)
     return RatingsCheck(data=pd.DataFrame(data), conditions=cond_order, factors=fact_order, excluded=excluded,
                         problems=problems, scale=scale, participants=participants, exclusion=exclusion)
