@@ -337,17 +337,22 @@ def hardware_safe_drills() -> list[str]:
     return [n for n, (_, safe) in {**DEVICE_DRILLS, **HOST_DRILLS}.items() if safe]
 
 
+def select_drills(virtual: bool, only: list[str] | None = None) -> list[str]:
+    """The drills to run, in order: all on the virtual bus, the hardware-safe ones on a real interface."""
+    for name in only or []:
+        if name not in DRILL_NAMES:
+            raise StudyError(f"unknown drill {name!r}; drills: {', '.join(DRILL_NAMES)}.")
+    safe = hardware_safe_drills()
+    return [n for n in DRILL_NAMES if (not only or n in only) and (virtual or n in safe)]
+
+
 def run_selftest(options: Mapping[str, Any], *, limits: SafetyLimits | None = None,
                  only: list[str] | None = None) -> list[DrillResult]:
     """Run the drills (each on a freshly connected handwheel) and return their results in order."""
     limits = limits or SafetyLimits()
-    for name in only or []:
-        if name not in DRILL_NAMES:
-            raise StudyError(f"unknown drill {name!r}; drills: {', '.join(DRILL_NAMES)}.")
     virtual = resolve_bus_config(_bus_options(options))["interface"] == "virtual"
-    names = [n for n in DRILL_NAMES if (not only or n in only) and (virtual or n in hardware_safe_drills())]
     results = []
-    for name in names:
+    for name in select_drills(virtual, only):
         rig = _Rig(options)
         try:
             if name in DEVICE_DRILLS:

@@ -184,7 +184,7 @@ class DeviceFirmware:
         cfg = self.config
         if self.armed and self.steps - self._last_valid >= cfg.watchdog_periods:
             self._latch(Fault.WATCHDOG)
-        if self.armed and (self._host_hb_step is None or self.steps - self._host_hb_step > self._host_hb_timeout):
+        if self.armed and (self._host_hb_step is None or self.steps - self._host_hb_step >= self._host_hb_timeout):
             self._latch(Fault.WATCHDOG)
         if self.hardware_estop:
             self._latch(Fault.ESTOP)

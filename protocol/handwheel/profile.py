@@ -248,6 +248,10 @@ def _in_range(msg: cantools.database.can.Message, raw: dict) -> str:
     """'' when every raw signal lies in its DBC range, else the first offender."""
     for sig in msg.signals:
         value = raw[sig.name]
+        if sig.name.startswith("Reserved"):  # DBC [0|0] means "no range": reserved bits must be zero
+            if value:
+                return f"{sig.name}={value} (reserved bits must be 0)"
+            continue
         physical = value * sig.scale + sig.offset
         tolerance = abs(sig.scale) * 1e-6
         if sig.minimum is not None and physical < sig.minimum - tolerance:

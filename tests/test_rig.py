@@ -1,0 +1,115 @@
+"""The rig check and the fault drills on the virtual bus (lockstep: deterministic reaction times)."""
+
+import json
+
+import pytest
+
+from protocol import rig
+from protocol.handwheel.device import DeviceConfig, DeviceFirmware
+from protocol.safety import SafetyLimits
+from study.cli import main
+from study.errors import StudyError
+
+VIRTUAL = {"interface": "virtual"}
+
+
+@pytest.fixture(scope="module")
+def results():
+    return {r.name: r for r in rig.run_selftest(VIRTUAL)}
+
+
+def test_every_drill_runs_and_passes_on_the_virtual_bus(results):
+    assert list(results) == list(rig.DRILL_NAMES)
+    assert set(rig.DRILL_NAMES) >= {"command_silence", "dropped_frames", "delayed_frames", "bad_checksum",
+                                    "stale_counter", "bus_off", "nan_from_law", "over_limit_request",
+                                    "speed_runaway", "estop", "stale_status"}
+    failed = {n: r.detail for n, r in results.items() if not r.passed}
+    assert failed == {}
+
+
+def test_device_drills_react_within_the_watchdog(results):
+    watchdog = DeviceConfig().watchdog_ms
+    for name in ("command_silence", "dropped_frames", "delayed_frames", "bus_off"):
+        assert results[name].reaction_ms == pytest.approx(watchdog)  # lockstep: exactly the watchdog time
+    for name in ("bad_checksum", "stale_counter"):
+        assert results[name].reaction_ms == pytest.approx(1.0)  # the very next period runs at zero torque
+
+
+def test_host_drills_react_within_three_ticks(results):
+    for name in rig.HOST_DRILLS:
+        assert results[name].side == "host"
+        assert 0 < results[name].reaction_ms <= 3.0
+
+
+def test_a_slow_watchdog_fails_the_drill(monkeypatch):
+    monkeypatch.setattr(rig, "_watchdog_ms", lambda r: 2.0)  # claim 2 ms against a 5 ms device
+    (result,) = rig.run_selftest(VIRTUAL, only=["command_silence"])
+    assert not result.passed and result.reaction_ms == pytest.approx(5.0)
+
+
+def test_a_device_that_ignores_checksums_fails_the_drill(monkeypatch):
+    monkeypatch.setattr(DeviceFirmware, "_reject", lambda self, reason, flag: None)
+    (result,) = rig.run_selftest(VIRTUAL, only=["bad_checksum"])
+    assert not result.passed
+
+
+def test_a_slow_deadline_monitor_fails_the_stale_status_drill():
+    (result,) = rig.run_selftest(VIRTUAL, only=["stale_status"], limits=SafetyLimits(deadline_ticks=5))
+    assert not result.passed and result.reaction_ms == pytest.approx(5.0)
+
+
+def test_a_longer_device_watchdog_is_read_from_its_heartbeat():
+    (result,) = rig.run_selftest({**VIRTUAL, "device": DeviceConfig(watchdog_ms=12)}, only=["command_silence"])
+    assert result.passed and result.limit_ms == 12 and result.reaction_ms == pytest.approx(12.0)
+
+
+def test_only_zero_torque_drills_on_a_real_interface():
+    safe = rig.select_drills(virtual=False)
+    assert safe == ["command_silence", "dropped_frames", "delayed_frames", "bad_checksum", "stale_counter",
+                    "nan_from_law", "estop", "stale_status"]
+    assert rig.select_drills(virtual=True) == list(rig.DRILL_NAMES)
+    with pytest.raises(StudyError, match="unknown drill 'nap'"):
+        rig.select_drills(True, ["nap"])
+
+
+def test_rig_check_reports_status_with_zero_torque():
+    report = rig.rig_check(VIRTUAL, duration_s=0.2)
+    assert report["simulated"] and report["bus_state"] == "ACTIVE"
+    assert report["status_rate_hz"] == pytest.approx(1000.0)
+    assert report["frame_rate_hz"] == pytest.approx(1010.0)  # status + device heartbeat at 10 Hz
+    assert report["faults"] == ["NOT_ARMED"] and report["current_a"] == 0.0
+    assert report["device_watchdog_ms"] == 5 and report["angle_rad"] == 0.0
+
+
+def test_cli_selftest_json(capsys):
+    code = main(["rig", "selftest", "--can-interface", "virtual", "--json", "--only", "bad_checksum", "--only", "estop"])
+    out = json.loads(capsys.readouterr().out)
+    assert code == 0
+    assert [d["name"] for d in out] == ["bad_checksum", "estop"]
+    assert all(d["passed"] is True and isinstance(d["reaction_ms"], float) for d in out)
+
+
+def test_cli_check_json(capsys):
+    assert main(["rig", "check", "--can-interface", "virtual", "--duration", "0.05", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["interface"] == "virtual" and report["torque_nm"] == 0.0
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["rig", "check", "--can-interface", "nonsense"], "unknown CAN interface"),
+    (["rig", "check", "--can-interface", "socketcan", "--can-channel", "nosuchcan9"], "cannot open CAN interface"),
+    (["rig", "selftest", "--can-interface", "virtual", "--only", "nap"], "unknown drill"),
+    (["rig", "check", "--can-interface", "virtual", "--duration", "-1"], "duration"),
+    (["rig"], "study rig check"),
+])
+def test_cli_bad_input_is_one_sentence_and_exit_2(capsys, argv, message):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_cli_bad_bitrate_is_rejected_by_the_parser(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["rig", "check", "--can-interface", "virtual", "--can-bitrate", "fast"])
+    assert exc.value.code == 2
+    assert "whole number" in capsys.readouterr().err
