@@ -63,7 +63,7 @@ class SafetyLimits:
     """Every limit the supervisor enforces ([safety] in the study configuration)."""
 
     max_torque_nm: float = 8.0  # saturation of the commanded motor torque
-    fault_torque_nm: float = 16.0  # a request beyond this is a law/config error: latch
+    fault_torque_nm: float = 30.0  # beyond any legitimate request (wall at cut-off + law): latch
     slew_nm_per_s: float = 300.0  # max rate of change of the output, up and down
     max_speed_rad_s: float = 10.0  # above it, torque driving the wheel faster is reduced
     latch_speed_rad_s: float = 20.0  # at or beyond it: latch (runaway); limiter reaches 0 here

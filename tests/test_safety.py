@@ -46,8 +46,8 @@ def running(limits: SafetyLimits = SafetyLimits(), **kw) -> SafetySupervisor:
 # Properties
 
 requests = st.one_of(
-    st.floats(-30.0, 30.0),
-    st.sampled_from([math.nan, math.inf, -math.inf, 0.0, 8.0, -8.0, 16.0, 16.5]),
+    st.floats(-40.0, 40.0),
+    st.sampled_from([math.nan, math.inf, -math.inf, 0.0, 8.0, -8.0, 30.0, 30.5]),
 )
 ticks = st.tuples(
     requests,
@@ -125,7 +125,7 @@ HOST_REACTION_TICKS = 3  # issue 3: host-side reaction within 3 ticks
     [
         (FaultKind.BAD_REQUEST, math.nan, dict(), 1),
         (FaultKind.BAD_REQUEST, math.inf, dict(), 1),
-        (FaultKind.OVER_LIMIT, 16.01, dict(), 1),
+        (FaultKind.OVER_LIMIT, 30.01, dict(), 1),
         (FaultKind.SPEED_RUNAWAY, 1.0, dict(omega=-20.0), 1),
         (FaultKind.BEYOND_LOCK, 1.0, dict(theta=2 * math.pi / 3 + math.radians(15.01)), 1),
         (FaultKind.BAD_STATUS, 1.0, dict(theta=math.nan), 1),
@@ -273,7 +273,7 @@ def test_limits_round_trip_and_defaults():
         ({"soft_start_s": True}, "safety.soft_start_s must be"),
         ({"deadline_ticks": 0}, "safety.deadline_ticks must be a whole number >= 1"),
         ({"deadline_ticks": 2.5}, "safety.deadline_ticks must be a whole number >= 1"),
-        ({"max_torque_nm": 20}, "safety.fault_torque_nm (16.0) must be at least safety.max_torque_nm"),
+        ({"max_torque_nm": 35}, "safety.fault_torque_nm (30.0) must be at least safety.max_torque_nm"),
         ({"latch_speed_rad_s": 5}, "safety.latch_speed_rad_s (5) must be greater than"),
         ({"soft_start_threshold_nm": 9}, "safety.soft_start_threshold_nm (9) must be below"),
     ],

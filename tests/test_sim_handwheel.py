@@ -146,3 +146,15 @@ def test_registry_unknown_name_lists_known_ones():
 def test_registry_bad_options_are_one_sentence(options, message):
     with pytest.raises(ParameterError, match=message):
         open_driver("sim", options)
+
+
+def test_time_is_counted_in_steps_without_round_off():
+    """t = start + n*dt exactly, as the loop's tick times (summing 0.001 a thousand times is not 1.0)."""
+    wheel = armed()
+    for _ in range(1000):
+        wheel.step(DT)
+    assert wheel.read().t == 1000 * DT == 1.0
+    wheel.reset(0.0, t=5.0)
+    for _ in range(3):
+        wheel.step(DT)
+    assert wheel.read().t == 5.0 + 3 * DT

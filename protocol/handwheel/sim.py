@@ -39,6 +39,8 @@ class SimulatedHandwheel(Handwheel):
         self.dt = float(dt)
         self.torque_limit_nm = float(torque_limit_nm)
         self.t = 0.0
+        self._t_base = 0.0  # t = _t_base + _steps * dt: no round-off accumulates over a trial
+        self._steps = 0
         self.theta = float(theta0)
         self.omega = float(omega0)
         self.hand: HandTorque | None = None
@@ -97,7 +99,12 @@ class SimulatedHandwheel(Handwheel):
         self.hand_torque = tau_hand
         self.theta, self.omega = handwheel_step(self.params, self.theta, self.omega,
                                                 self.motor_torque + tau_hand, dt)
-        self.t += dt
+        if dt == self.dt:
+            self._steps += 1
+            self.t = self._t_base + self._steps * dt
+        else:
+            self.t += dt
+            self._t_base, self._steps = self.t, 0
         self.counter = (self.counter + 1) & 0xFF
 
     def attach_hand(self, hand: HandTorque | None) -> None:
@@ -122,7 +129,8 @@ class SimulatedHandwheel(Handwheel):
         self.theta = float(theta)
         self.omega = float(omega)
         if t is not None:
-            self.t = float(t)
+            self.t = self._t_base = float(t)
+            self._steps = 0
         self.motor_torque = 0.0
 
 
