@@ -1,18 +1,12 @@
 """`study power`: the simulation's invariants and the command's outputs and refusals."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
 from analysis.power import PowerDesign, notes, power_cell, power_table, simulate
 from study.errors import StudyError
-
-
-def run_study(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "study", "power", *args], capture_output=True, text=True, cwd=cwd)
 
 
 def test_six_subjects_never_give_a_holm_significant_pair():
@@ -55,21 +49,22 @@ def test_bad_designs_are_refused_in_one_sentence(kwargs, message):
         PowerDesign(**kwargs).validate()
 
 
-def test_command_writes_tsv_png_and_json_and_never_overwrites(tmp_path):
+def test_command_writes_tsv_png_and_json_and_never_overwrites(tmp_path, capsys):
+    from study.cli import main
+
     out = tmp_path / "power"
-    result = run_study("--n", "6", "8", "--effect", "1", "--sims", "50", "--out", str(out), "--json")
-    assert result.returncode == 0, result.stderr
-    report = json.loads(result.stdout)
+    assert main(["power", "--n", "6", "8", "--effect", "1", "--sims", "50", "--out", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
     assert [r["n"] for r in report["rows"]] == [6, 8] and report["rows"][0]["any_pair"] == 0
     assert any("At n = 6" in n for n in report["notes"])
     tsv = (out / "power.tsv").read_text().splitlines()
     assert tsv[0].split("\t")[:5] == ["n", "effect", "friedman", "any_pair", "all_pairs"] and len(tsv) == 3
     assert (out / "power.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     before = (out / "power.tsv").read_bytes()
-    again = run_study("--n", "6", "--sims", "50", "--out", str(out))
-    assert again.returncode == 2 and "already exists" in again.stderr and "Traceback" not in again.stderr
+    assert main(["power", "--n", "6", "--sims", "50", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "already exists" in err and "Traceback" not in err
     assert (out / "power.tsv").read_bytes() == before
-
 
 
 def test_command_console_table_states_the_limit(capsys):
