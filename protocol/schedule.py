@@ -126,7 +126,7 @@ def _state(events: list[dict]) -> LedgerState | None:
     return LedgerState(conditions, orders, sessions, counts)
 
 
-def _open(study: StudyPaths, conditions: Sequence[str] | None) -> tuple[Journal, LedgerState]:
+def _open(study: StudyPaths, conditions: Sequence[str] | None, *, reconcile: bool = False) -> tuple[Journal, LedgerState]:
     """The ledger, locked, started for these conditions if new; a different design is refused."""
     path = study.ledger
     journal = Journal.open_for_resume(path, wait_s=LOCK_WAIT_S) if path.exists() else Journal(path, wait_s=LOCK_WAIT_S)
@@ -144,7 +144,7 @@ def _open(study: StudyPaths, conditions: Sequence[str] | None) -> tuple[Journal,
                 f"the study's ledger balances the conditions {', '.join(state.conditions)}, but this "
                 f"configuration has {', '.join(conditions)}; use a new --data folder for a different design"
             )
-        if _reconcile(study, journal, state):
+        if reconcile and _reconcile(study, journal, state):
             state = _state(read_journal(path).events)
         return journal, state
     except BaseException:
@@ -185,7 +185,7 @@ def assign(
     """The session's order: its held assignment again (resume), else the least-used design row or the override."""
     subject, label = check_subject(subject), session_label(session)
     seed = session_seed(study_seed, subject, label)
-    journal, state = _open(study, conditions)
+    journal, state = _open(study, conditions, reconcile=True)
     with journal:
         entry = state.sessions.get((subject, label))
         if entry is not None and entry["event"] == CONFIRMED:

@@ -207,3 +207,17 @@ def test_a_crash_between_the_journal_and_the_ledger_is_reconciled(tmp_path):
     assert state.sessions[("sub-01", "ses-01")]["event"] == "confirmed"
     assert state.sessions[("sub-02", "ses-01")]["event"] == "released"
     assert third.slot == stopped.slot and state.completed()[done.slot] == 1
+
+
+def test_an_ordinary_confirm_after_the_journal_says_completed_is_not_a_reconciliation(tmp_path):
+    from study.journal import Journal
+    from study.store import create_session, init_study
+
+    study = init_study(tmp_path / "s", name="s")
+    _assign(study, "sub-01")
+    paths = create_session(study, "sub-01", 1)
+    with Journal(paths.journal) as j:
+        j.append({"event": "session_completed"})
+    confirm(study, "sub-01", 1)
+    entry = read_ledger(study).sessions[("sub-01", "ses-01")]
+    assert entry["event"] == "confirmed" and "reason" not in entry
