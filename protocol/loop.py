@@ -26,6 +26,7 @@ from protocol.safety import FaultKind, SafetySupervisor
 from protocol.telemetry import TrialTelemetry
 
 NAN = math.nan
+_perf = time.perf_counter
 
 
 class Clock(Protocol):
@@ -127,7 +128,7 @@ class ControlLoop:
     def tick(self, index: int, t: float, lateness: float, telemetry: TrialTelemetry, ctx: TickContext,
              on_tick: TickCallback | None = None) -> bool:
         """One tick (no waiting); True when the script ended the run (this tick then does nothing)."""
-        start = time.perf_counter()
+        start = _perf()
         driver = self.driver
         state = driver.read()
         ctx.t = t
@@ -154,7 +155,7 @@ class ControlLoop:
             driver.step(self.dt)
         ctx.tau_law = tau_law
         ctx.tau_cmd = tau_cmd
-        compute = time.perf_counter() - start
+        compute = _perf() - start
         if compute > self.dt:
             telemetry.overruns += 1
         if out is not None:

@@ -262,7 +262,7 @@ class SafetySupervisor:
     @property
     def armed(self) -> bool:
         """True while torque may flow (waiting, ramping or running)."""
-        return self._phase in (_WAITING, _RAMPING, _RUNNING)
+        return self._latched is None and self._phase in (_WAITING, _RAMPING, _RUNNING)
 
     @property
     def latched(self) -> FaultEvent | None:
@@ -272,12 +272,12 @@ class SafetySupervisor:
     @property
     def phase(self) -> Phase:
         """The current Phase (DISARMED, WAITING, RAMPING, RUNNING or LATCHED)."""
-        return Phase(self._phase)
+        return Phase.LATCHED if self._latched is not None else Phase(self._phase)
 
     @property
     def phase_code(self) -> int:
         """The current Phase as a plain int (for the per-tick telemetry)."""
-        return self._phase
+        return _LATCHED if self._latched is not None else self._phase
 
     @property
     def output(self) -> float:
@@ -309,7 +309,7 @@ class SafetySupervisor:
         self._out = 0.0
 
     def estop(self, t: float, reason: str = "e-stop") -> None:
-        """The software e-stop: zero torque, latched until re-armed."""
+        """The software e-stop: zero torque, latched until re-armed (safe to call from another thread)."""
         self.trip(t, FaultKind.ESTOP, reason)
 
     def trip(self, t: float, kind: FaultKind, detail: str) -> None:
@@ -339,7 +339,7 @@ class SafetySupervisor:
             else:
                 self._last_key = key
                 self._stale = 0
-        if phase == _DISARMED or phase == _LATCHED:
+        if phase == _DISARMED or self._latched is not None:
             self._out = 0.0
             return 0.0
         fault = self._check(tau_request, state)
@@ -375,6 +375,9 @@ class SafetySupervisor:
             tau = prev + step
         elif tau < prev - step:
             tau = prev - step
+        if self._latched is not None:  # an e-stop from another thread landed during this tick
+            self._out = 0.0
+            return 0.0
         self._out = tau
         return tau
 

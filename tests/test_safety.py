@@ -194,6 +194,24 @@ def test_estop_latches_until_rearm_then_soft_starts():
     _assert_soft_start(sup, start=1200)
 
 
+def test_estop_landing_during_a_tick_still_gives_zero():
+    """The console's e-stop runs on another thread: one arriving mid-tick must not let torque out."""
+    sup = running()
+    for k in range(1000, 1100):
+        sup.limit(k * DT, 2.0, state(k))
+
+    class EstopWhileRead:
+        t, theta, current, faults, counter = 1.1, 0.0, math.nan, Fault.NONE, 77
+
+        @property
+        def omega(self):
+            sup.estop(1.1, "key pressed mid-tick")
+            return 0.0
+
+    assert sup.limit(1.1, 2.0, EstopWhileRead()) == 0.0
+    assert sup.output == 0.0 and sup.phase == Phase.LATCHED and not sup.armed
+
+
 def test_saturation_and_slew():
     limits = SafetyLimits(max_torque_nm=5.0, slew_nm_per_s=100.0)
     sup = running(limits)
