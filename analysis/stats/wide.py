@@ -57,8 +57,10 @@ def signif(x: np.ndarray, digits: int = 12) -> np.ndarray:
     x = np.asarray(x, dtype=float)
     ax = np.abs(x)
     safe = np.where(ax > 0, ax, 1.0)
-    scale = 10.0 ** (np.floor(np.log10(safe)) - digits + 1)
-    return np.where(ax > 0, np.round(x / scale) * scale, 0.0)
+    with np.errstate(all="ignore"):  # subnormal values: the scale underflows, keep them as they are
+        scale = 10.0 ** (np.floor(np.log10(safe)) - digits + 1)
+        rounded = np.round(x / scale) * scale
+    return np.where((scale > 0) & np.isfinite(rounded), rounded, x)
 
 
 def tie_sum(values: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
