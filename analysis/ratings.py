@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import csv
 import math
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -73,8 +74,12 @@ def load_ratings_table(path: Path):
         raise StudyError(f"the ratings table {path} is empty")
     sep = _delimiter(path, head)
     try:
-        df = pd.read_csv(path, sep=sep, dtype=str, na_values=MISSING, keep_default_na=False,
-                         encoding="utf-8-sig", skipinitialspace=True)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", pd.errors.ParserWarning)  # a row longer than the header
+            df = pd.read_csv(path, sep=sep, dtype=str, na_values=MISSING, keep_default_na=False,
+                             encoding="utf-8-sig", skipinitialspace=True, index_col=False)
+    except pd.errors.ParserWarning:
+        raise StudyError(f"the ratings table {path} has rows with more fields than its header") from None
     except (pd.errors.ParserError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else exc.__class__.__name__
         raise StudyError(f"the ratings table {path} is malformed ({first})") from None

@@ -116,3 +116,19 @@ def test_missing_cells_rows_without_keys_and_bad_arguments():
         check_ratings(pd.DataFrame(rows).drop(columns="factor"))
     with pytest.raises(StudyError, match="exclusion"):
         check_ratings(pd.DataFrame(rows), exclusion="some")
+
+
+def test_ragged_and_binary_files_are_refused(tmp_path):
+    first = write(tmp_path, "a.csv", "participant_id,session,condition,factor,rating\nsub-01,1,spring,realism,3,4\n")
+    with pytest.raises(StudyError, match="more fields than its header"):
+        load_ratings_table(first)
+    later = write(tmp_path, "b.csv", "participant_id,session,condition,factor,rating\n"
+                  "sub-01,1,spring,realism,3\nsub-01,1,spring,realism,3,4\n")
+    with pytest.raises(StudyError, match="malformed"):
+        load_ratings_table(later)
+    binary = tmp_path / "c.tsv"
+    binary.write_bytes(b"\xff\xfe\x00\x81" * 50)
+    with pytest.raises(StudyError, match="UTF-8"):
+        load_ratings_table(binary)
+    with pytest.raises(StudyError, match="neither tab- nor comma-separated"):
+        load_ratings_table(write(tmp_path, "d.txt", "a b c\n1 2 3\n"))
