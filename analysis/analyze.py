@@ -119,7 +119,8 @@ class _Traces:
             th, tq = decimate(theta, tau)
             self.sweeps.append({"condition": condition, "frequency_hz": values.get("frequency_hz"), "theta": th, "tau": tq})
         elif kind == "return":
-            start = release_index(telemetry["tau_hand"].to_numpy(float) if "tau_hand" in telemetry else None)
+            start = release_index(*(telemetry[c].to_numpy(float) if c in telemetry else None
+                                    for c in ("target", "tau_hand")))
             if start < t.size - 1 and theta[start] != 0:
                 tt, th = decimate(t[start:] - t[start], theta[start:] / theta[start])
                 self.returns.append({"condition": condition, "t": tt, "theta_norm": th})

@@ -1,21 +1,23 @@
 """Objective metrics per trial from telemetry, and their rank correlation with the ratings.
 
-Definitions (also in docs/data-format.md, section Derivatives):
-- Return (free control), measured from the release (the last sample the hand torque exceeds
-  RELEASE_TORQUE, or the start): return time = first time |theta| <= 5 % of the release angle;
-  overshoot = largest excursion past centre on the opposite side (rad, and as a ratio of the
-  release angle); settling time = last time theta is outside a +-2 % band (of the release angle)
-  around the residual angle; residual angle = mean angle over the last RESIDUAL_S seconds;
-  oscillations = centre crossings whose excursion on the far side exceeds 2 % of the release angle.
+The shared definitions are `conditions.metrics` (docs/model.md): overshoot, return_time,
+settling_time, residual_angle, hysteresis_half_width, loop_area, tracking_error. This module picks
+the part of each trial they apply to and adds what is specific to recorded trials
+(docs/data-format.md, section Derivatives, lists every column):
+- Return (free control), from the release: the first sample whose `target` is missing after the
+  hold (the runner's let-go cue), else the first sample after the hand torque last exceeded
+  RELEASE_TORQUE, else the start. Return time to RETURN_FRACTION of the release angle; overshoot;
+  settling time in a +-SETTLE_BAND (of the release angle) band around the residual angle; residual
+  angle (mean |theta| over the last 100 samples); oscillations = centre crossings whose excursion
+  on the far side exceeds that band.
 - Lock: wall penetration = deepest excursion past the lock angle on the trial's side; peak wall
   torque = largest torque pushing the wheel back out of the wall while in contact; rebound =
-  largest retreat inside the lock angle within REBOUND_WINDOW_S after the first contact ends;
-  wall contacts = number of separate entries into the wall.
-- Sweep: hysteresis half-width = half the distance between the angles at which the torque crosses
-  zero rising and falling; loop area = |closed integral of tau d(theta)| per whole cycle (J/cycle,
-  the energy the motor exchanges with the hand per cycle).
-- Tracking: error = theta - theta_rw (the roadwheel angle referred to the handwheel); peak |error|
-  and RMS over the trial.
+  largest retreat out of the wall between the first contact and a renewed contact within
+  REBOUND_WINDOW_S (a bounce; 0 without one); restitution = exit speed / entry speed of the first
+  contact; wall contacts = number of separate entries into the wall.
+- Sweep: hysteresis half-width at zero torque and loop area per whole cycle (J/cycle).
+- Tracking: e = theta - N * theta_rw (the roadwheel steer angle referred to the handwheel by the
+  steering ratio N of the configuration); peak |e| and RMS over the trial.
 Angles in rad, torques in N m, times in s.
 """
 
@@ -26,51 +28,54 @@ from typing import Any
 
 import numpy as np
 
+from conditions import metrics as shared
+
 RELEASE_TORQUE = 0.05  # N m: the hand torque below which the wheel counts as released
-RETURN_BAND = 0.05
+RETURN_FRACTION = 0.1  # conditions.metrics.return_time's default
 SETTLE_BAND = 0.02
-RESIDUAL_S = 0.2
+RESIDUAL_SAMPLES = 100
 REBOUND_WINDOW_S = 1.0
 METRIC_COLUMNS = [
     "return_time_s", "overshoot_rad", "overshoot_ratio", "settling_time_s", "residual_angle_rad",
-    "oscillations", "wall_penetration_rad", "peak_wall_torque_nm", "rebound_rad", "wall_contacts",
-    "hysteresis_half_width_rad", "loop_area_j", "tracking_error_peak_rad", "tracking_error_rms_rad",
+    "oscillations", "wall_penetration_rad", "peak_wall_torque_nm", "rebound_rad", "restitution",
+    "wall_contacts", "hysteresis_half_width_rad", "loop_area_j", "tracking_error_peak_rad",
+    "tracking_error_rms_rad",
 ]
 SWEEP_METRICS = ("hysteresis_half_width_rad", "loop_area_j")
 
 
-def release_index(tau_hand: np.ndarray | None, threshold: float = RELEASE_TORQUE) -> int:
-    """Index of the first sample after the last one with |tau_hand| above the threshold (0 if none)."""
-    if tau_hand is None:
-        return 0
-    held = np.flatnonzero(np.abs(np.nan_to_num(np.asarray(tau_hand, float))) > threshold)
-    return int(held[-1] + 1) if held.size else 0
+def release_index(target: np.ndarray | None = None, tau_hand: np.ndarray | None = None,
+                  threshold: float = RELEASE_TORQUE) -> int:
+    """Index of the release: where the target ends (let-go cue), else after the hand's last push, else 0."""
+    if target is not None:
+        finite = np.isfinite(np.asarray(target, float))
+        if finite.any() and not finite.all():
+            last = int(np.flatnonzero(finite)[-1])
+            if last + 1 < finite.size:
+                return last + 1
+    if tau_hand is not None:
+        held = np.flatnonzero(np.abs(np.nan_to_num(np.asarray(tau_hand, float))) > threshold)
+        if held.size:
+            return int(held[-1] + 1)
+    return 0
 
 
-def return_metrics(t: np.ndarray, theta: np.ndarray, residual_s: float = RESIDUAL_S) -> dict[str, float]:
+def return_metrics(t: np.ndarray, theta: np.ndarray) -> dict[str, float]:
     """Free-control measures of a release from theta[0] at t[0] (see the module docstring)."""
-    t = np.asarray(t, float) - float(t[0])
+    t = np.asarray(t, float)
     theta = np.asarray(theta, float)
-    theta0 = float(theta[0])
-    nan = {k: math.nan for k in ("return_time_s", "overshoot_rad", "overshoot_ratio", "settling_time_s",
-                                 "residual_angle_rad", "oscillations")}
-    if theta.size < 2 or theta0 == 0.0:
-        return nan
-    side = math.copysign(1.0, theta0)
-    a0 = abs(theta0)
-    inside = np.flatnonzero(np.abs(theta) <= RETURN_BAND * a0)
-    return_time = float(t[inside[0]]) if inside.size else math.nan
-    overshoot = max(0.0, float(np.max(-side * theta)))
-    residual = float(np.mean(theta[t >= t[-1] - residual_s]))
-    outside = np.flatnonzero(np.abs(theta - residual) > SETTLE_BAND * a0)
-    if outside.size == 0:
-        settling = 0.0
-    elif outside[-1] + 1 < t.size:
-        settling = float(t[outside[-1] + 1])
-    else:
-        settling = math.nan  # still outside the band at the end of the recording
-    return {"return_time_s": return_time, "overshoot_rad": overshoot, "overshoot_ratio": overshoot / a0,
-            "settling_time_s": settling, "residual_angle_rad": residual,
+    keys = ("return_time_s", "overshoot_rad", "overshoot_ratio", "settling_time_s", "residual_angle_rad",
+            "oscillations")
+    if theta.size < 2 or theta[0] == 0.0 or not np.isfinite(theta).all():
+        return dict.fromkeys(keys, math.nan)
+    a0 = abs(float(theta[0]))
+    side = math.copysign(1.0, float(theta[0]))
+    residual = shared.residual_angle(theta, RESIDUAL_SAMPLES)
+    overshoot = shared.overshoot(theta)
+    return {"return_time_s": shared.return_time(t, theta, RETURN_FRACTION), "overshoot_rad": overshoot,
+            "overshoot_ratio": overshoot / a0,
+            "settling_time_s": shared.settling_time(t, theta, SETTLE_BAND * a0, float(np.mean(theta[-RESIDUAL_SAMPLES:]))),
+            "residual_angle_rad": residual,
             "oscillations": float(count_crossings(theta, SETTLE_BAND * a0, side))}
 
 
@@ -84,13 +89,15 @@ def count_crossings(x: np.ndarray, band: float, start_side: float) -> int:
     return count
 
 
-def lock_metrics(t: np.ndarray, theta: np.ndarray, tau: np.ndarray, lock_angle: float, side: float) -> dict[str, float]:
+def lock_metrics(t: np.ndarray, theta: np.ndarray, tau: np.ndarray, lock_angle: float, side: float,
+                 omega: np.ndarray | None = None) -> dict[str, float]:
     """Wall measures of a lock trial on `side` (+1 counter-clockwise/left, -1 right)."""
     t, x, tau = (np.asarray(a, float) for a in (t, theta, tau))
+    w = np.gradient(x, t) if omega is None else np.asarray(omega, float)
     depth = side * x - lock_angle
     contact = depth > 0
     out = {"wall_penetration_rad": max(0.0, float(depth.max())) if depth.size else math.nan,
-           "peak_wall_torque_nm": 0.0, "rebound_rad": 0.0, "wall_contacts": 0.0}
+           "peak_wall_torque_nm": 0.0, "rebound_rad": 0.0, "restitution": math.nan, "wall_contacts": 0.0}
     if not contact.any():
         return out
     out["peak_wall_torque_nm"] = max(0.0, float(np.max(-side * tau[contact])))
@@ -99,39 +106,27 @@ def lock_metrics(t: np.ndarray, theta: np.ndarray, tau: np.ndarray, lock_angle: 
     first_in = int(np.argmax(contact))
     exits = np.flatnonzero(~contact[first_in:])
     if exits.size:
-        start = first_in + int(exits[0])
-        window = (t >= t[start]) & (t <= t[start] + REBOUND_WINDOW_S)
-        out["rebound_rad"] = max(0.0, float(np.max(-depth[window])))
+        first_out = first_in + int(exits[0])
+        v_in = abs(float(w[first_in]))
+        if first_in > 0 and v_in > 0:
+            out["restitution"] = abs(float(w[first_out])) / v_in
+        back_in = entries[entries > first_out]
+        if back_in.size and t[back_in[0]] - t[first_out] <= REBOUND_WINDOW_S:
+            out["rebound_rad"] = max(0.0, float(np.max(-depth[first_out:back_in[0]])))
     return out
 
 
-def zero_crossings(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """x at the zero crossings of y (linear interpolation), split into (rising, falling)."""
-    x, y = np.asarray(x, float), np.asarray(y, float)
-    s = np.signbit(y)
-    idx = np.flatnonzero(s[:-1] != s[1:])
-    frac = y[idx] / (y[idx] - y[idx + 1])
-    xc = x[idx] + frac * (x[idx + 1] - x[idx])
-    rising = y[idx + 1] > y[idx]
-    return xc[rising], xc[~rising]
-
-
 def hysteresis_half_width(theta: np.ndarray, tau: np.ndarray) -> float:
-    """Half the angular distance between the zero-torque crossings of the rising and falling branches."""
-    up, down = zero_crossings(theta, tau)
-    if up.size == 0 or down.size == 0:
-        return math.nan
-    return abs(float(np.mean(up)) - float(np.mean(down))) / 2.0
+    """Half-width of the torque-angle loop at zero torque (conditions.metrics' definition)."""
+    return shared.hysteresis_half_width(theta, tau)
 
 
 def loop_area(theta: np.ndarray, tau: np.ndarray, cycles: float = 1.0) -> float:
-    """|closed integral of tau d(theta)| divided by the number of cycles the arrays span."""
+    """|closed integral of tau d(theta)| (conditions.metrics, the loop closed back to its first sample) per cycle."""
     theta, tau = np.asarray(theta, float), np.asarray(tau, float)
     if theta.size < 3 or cycles <= 0:
         return math.nan
-    closed_theta = np.append(theta, theta[0])
-    closed_tau = np.append(tau, tau[0])
-    return abs(float(np.trapezoid(closed_tau, closed_theta))) / cycles
+    return shared.loop_area(np.append(theta, theta[0]), np.append(tau, tau[0])) / cycles
 
 
 def dominant_frequency(t: np.ndarray, x: np.ndarray) -> float:
@@ -146,24 +141,28 @@ def dominant_frequency(t: np.ndarray, x: np.ndarray) -> float:
 
 
 def sweep_metrics(t: np.ndarray, theta: np.ndarray, tau: np.ndarray, frequency: float) -> dict[str, float]:
-    """Hysteresis half-width and loop area per cycle over the whole cycles of a sweep at `frequency`."""
+    """Hysteresis half-width and loop area per cycle over the whole cycles of a sweep at `frequency`.
+
+    Whole cycles form a closed loop, so the half-width is taken on the loop closed back to its first
+    sample: a zero crossing at the seam (a sweep starting at centre) counts like any other.
+    """
     t = np.asarray(t, float) - float(t[0])
     n_cycles = math.floor((t[-1] + np.median(np.diff(t))) * frequency + 1e-9) if t.size > 1 else 0
     if n_cycles < 1:
         return {"hysteresis_half_width_rad": math.nan, "loop_area_j": math.nan}
     keep = t < n_cycles / frequency
     theta, tau = np.asarray(theta, float)[keep], np.asarray(tau, float)[keep]
-    return {"hysteresis_half_width_rad": hysteresis_half_width(theta, tau),
+    return {"hysteresis_half_width_rad": hysteresis_half_width(np.append(theta, theta[0]), np.append(tau, tau[0])),
             "loop_area_j": loop_area(theta, tau, n_cycles)}
 
 
-def tracking_error(theta: np.ndarray, theta_rw: np.ndarray) -> tuple[float, float]:
-    """(peak |e|, RMS e) of the roadwheel tracking error e = theta - theta_rw, ignoring missing samples."""
-    e = np.asarray(theta, float) - np.asarray(theta_rw, float)
-    e = e[np.isfinite(e)]
-    if e.size == 0:
+def tracking_error(theta: np.ndarray, theta_rw_referred: np.ndarray) -> tuple[float, float]:
+    """(peak |e|, RMS e) of e = theta - theta_rw referred to the handwheel, over the finite samples."""
+    a, b = np.asarray(theta, float), np.asarray(theta_rw_referred, float)
+    ok = np.isfinite(a) & np.isfinite(b)
+    if not ok.any():
         return math.nan, math.nan
-    return float(np.max(np.abs(e))), float(np.sqrt(np.mean(e * e)))
+    return shared.tracking_error(a[ok], b[ok])
 
 
 def trial_side(target: dict, theta: np.ndarray) -> float:
@@ -185,7 +184,12 @@ def sweep_frequency(target: dict, t: np.ndarray, theta: np.ndarray) -> float:
     return dominant_frequency(t, theta)
 
 
-def trial_metrics(trial_type: str, telemetry: Any, target: dict, lock_angle: float | None) -> dict[str, float]:
+def _column(telemetry: Any, name: str) -> np.ndarray | None:
+    return telemetry[name].to_numpy(float) if name in telemetry else None
+
+
+def trial_metrics(trial_type: str, telemetry: Any, target: dict, lock_angle: float | None,
+                  steering_ratio: float | None = None) -> dict[str, float]:
     """All metrics that apply to one trial (a telemetry DataFrame with the documented columns)."""
     row = {k: math.nan for k in METRIC_COLUMNS}
     row["frequency_hz"] = math.nan
@@ -193,18 +197,19 @@ def trial_metrics(trial_type: str, telemetry: Any, target: dict, lock_angle: flo
     theta = telemetry["theta"].to_numpy(float)
     if t.size < 2:
         return row
-    tau = telemetry["tau_cmd"].to_numpy(float) if "tau_cmd" in telemetry else np.full(t.size, math.nan)
-    if "theta_rw" in telemetry:
-        row["tracking_error_peak_rad"], row["tracking_error_rms_rad"] = tracking_error(
-            theta, telemetry["theta_rw"].to_numpy(float))
+    tau = _column(telemetry, "tau_cmd")
+    tau = np.full(t.size, math.nan) if tau is None else tau
+    theta_rw = _column(telemetry, "theta_rw")
+    if theta_rw is not None and steering_ratio:
+        row["tracking_error_peak_rad"], row["tracking_error_rms_rad"] = tracking_error(theta, steering_ratio * theta_rw)
     if trial_type == "return":
-        start = release_index(telemetry["tau_hand"].to_numpy(float) if "tau_hand" in telemetry else None)
+        start = release_index(_column(telemetry, "target"), _column(telemetry, "tau_hand"))
         if start < t.size - 1:
             row.update(return_metrics(t[start:], theta[start:]))
     elif trial_type == "lock" and lock_angle:
         side = trial_side(target, theta)
         if side == side:
-            row.update(lock_metrics(t, theta, tau, lock_angle, side))
+            row.update(lock_metrics(t, theta, tau, lock_angle, side, _column(telemetry, "omega")))
     elif trial_type == "sweep":
         freq = sweep_frequency(target, t, theta)
         row["frequency_hz"] = freq
@@ -238,7 +243,8 @@ def metrics_table(data: Any, on_trial: Any = None):
         if not isinstance(path, str):
             continue
         telemetry = read_telemetry(path)
-        values = trial_metrics(str(rec.get("trial_type")), telemetry, target_of(rec.get("target")), data.lock_angle)
+        values = trial_metrics(str(rec.get("trial_type")), telemetry, target_of(rec.get("target")), data.lock_angle,
+                               data.steering_ratio)
         rows.append({**{k: rec.get(k) for k in keys}, **values})
         if on_trial:
             on_trial(rec, telemetry, values)

@@ -23,6 +23,11 @@ img,svg{max-width:100%;height:auto}code{background:#f4f4f4;padding:0 .2em}
 """
 
 
+# The versions the report lists per session (session.json keeps every installed distribution).
+KEY_PACKAGES = ("steerfeel-study", "numpy", "scipy", "pandas", "statsmodels", "matplotlib", "pyarrow",
+                "python-can", "cantools", "canopen")
+
+
 @dataclass
 class ReportContent:
     """Everything the report shows; built by analysis.analyze."""
@@ -44,17 +49,20 @@ class ReportContent:
 
 def fmt(value: Any, kind: str = "g") -> str:
     """A table cell: p-values APA style, other numbers to 4 significant digits, missing as n/a."""
+    if hasattr(value, "item") and not isinstance(value, str):
+        value = value.item()  # numpy scalars
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "n/a"
     if isinstance(value, bool):
         return "yes" if value else "no"
-    if isinstance(value, (int, float)) or hasattr(value, "item"):
-        v = float(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
         if kind == "p":
-            return "< .001" if v < 0.001 else f"{v:.3f}".lstrip("0") if v < 1 else "1.000"
-        if kind == "int" and v == int(v):
-            return str(int(v))
-        return f"{v:.4g}"
+            return "< .001" if value < 0.001 else f"{value:.3f}".lstrip("0") if value < 1 else "1.000"
+        if kind == "int" and math.isfinite(value) and value == int(value):
+            return str(int(value))
+        return f"{value:.4g}"
     return str(value)
 
 
@@ -188,10 +196,15 @@ def _provenance_section(content: ReportContent) -> str:
         rows = []
         for p in content.provenance:
             versions = p.get("versions")
+            if isinstance(versions, dict) and len(versions) > len(KEY_PACKAGES):
+                versions = {k: versions[k] for k in KEY_PACKAGES if k in versions}
+            if isinstance(p.get("python"), dict) and isinstance(versions, dict):
+                versions = {"python": p["python"].get("version"), **versions}
             rows.append({"session": f"{p.get('participant_id', '')} {p.get('session', '')}",
                          "status": p.get("status"), "simulated": p.get("simulated"),
                          "config_sha256": str(p.get("config_sha256") or "n/a")[:16],
-                         "seed": p.get("seed", p.get("seeds")), "git_commit": str(p.get("git_commit") or "n/a")[:12],
+                         "seed": p.get("seed", p.get("seeds")), "git_commit": str(p.get("git_commit") or "n/a")[:12]
+                         + (" + uncommitted changes" if p.get("git_dirty") else ""),
                          "versions": ", ".join(f"{k} {v}" for k, v in versions.items())
                          if isinstance(versions, dict) else versions})
         out.append(table(rows, [("session", "session", "text"), ("status", "status", "text"),

@@ -32,6 +32,7 @@ DAMPING_RATIO = {"spring": 0.15, "torque_map": 0.35, "current_based": 0.7}
 LOOP_PHASE = {"spring": 0.35, "torque_map": 0.6, "current_based": 0.2}  # rad
 WALL_STIFFNESS = {"spring": 5.0, "torque_map": 15.0, "current_based": 60.0}  # N m/rad
 LOCK_ANGLE = 2.0 * math.pi / 3.0  # rad, each side
+STEERING_RATIO = 16.0
 RATE_HZ = 1000.0
 
 
@@ -62,7 +63,7 @@ def _columns(t: np.ndarray, theta: np.ndarray, omega: np.ndarray, tau: np.ndarra
     kt = 0.581
     current = -tau / kt
     lag = 5
-    theta_rw = np.concatenate([np.full(lag, theta[0]), theta[:-lag]])  # 5 ms roadwheel lag
+    theta_rw = np.concatenate([np.full(lag, theta[0]), theta[:-lag]]) / STEERING_RATIO  # 5 ms lag
     return {
         "t": t,
         "theta": theta,
@@ -94,7 +95,7 @@ def return_trial(condition: str, theta0: float, rng: np.random.Generator, hold_s
     theta = theta + rng.normal(0.0, 1e-5, t.size)
     tau = -k * theta - 2.0 * DAMPING_RATIO[condition] * wn * 0.019 * omega
     tau_hand = np.where(after, 0.0, k * theta0)
-    return _columns(t, theta, omega, tau, tau_hand, np.where(after, 0.0, theta0), rng)
+    return _columns(t, theta, omega, tau, tau_hand, np.where(after, np.nan, theta0), rng)
 
 
 def lock_trial(condition: str, side: int, rng: np.random.Generator, push: float = 1.5) -> dict[str, np.ndarray]:
@@ -152,6 +153,7 @@ def make_study(dir: Path, *, subjects: int = 6, seed: int = 0, sweep_hz: tuple[f
         "study": {"name": "synthetic", "seed": seed},
         "conditions": {"ids": list(conditions), "codes": list(CODES[: len(conditions)])},
         "lock": {"lock_angle_deg": math.degrees(LOCK_ANGLE)},
+        "plant": {"roadwheel": {"steering_ratio": STEERING_RATIO}},
         "ratings": {"scale_min": 1, "scale_max": 10, "factors": [{"id": f, "label": f.replace("_", " ").capitalize()}
                                                                  for f in factors]},
         "trials": {"sweep": {"frequencies_hz": list(sweep_hz)}},
@@ -193,7 +195,8 @@ def make_study(dir: Path, *, subjects: int = 6, seed: int = 0, sweep_hz: tuple[f
         atomic_write_json(paths.session_json, {
             "participant_id": sub, "session": paths.session, "status": "completed",
             "simulated": True, "simulated_handwheel": True, "simulated_participant": True,
-            "order": order, "seed": seed * 1000 + i, "config": config,
+            "order": order, "seed": seed * 1000 + i, "seeds": {"study": seed, "session": seed * 1000 + i},
+            "config": {"source": "analysis.synthetic", "sha256": "0" * 64, "mapping": config, "text": ""},
             "config_sha256": "0" * 64, "versions": {"python": "synthetic", "steerfeel-study": "synthetic"},
             "git_commit": None, "driver": {"name": "synthetic"},
         })

@@ -31,6 +31,7 @@ class StudyData:
     lock_angle: float | None  # rad, each side, from the configuration snapshot
     problems: list[str] = field(default_factory=list)
     labels: dict[str, str] = field(default_factory=dict)  # factor id -> label from the configuration
+    steering_ratio: float | None = None  # handwheel angle per roadwheel steer angle (plant.roadwheel)
 
     @property
     def simulated(self) -> bool:
@@ -138,10 +139,19 @@ def config_lock_angle(config: dict) -> float | None:
     return None
 
 
+def config_steering_ratio(config: dict) -> float | None:
+    """plant.roadwheel.steering_ratio of the configuration, when stated."""
+    plant = config.get("plant", {})
+    roadwheel = plant.get("roadwheel", {}) if isinstance(plant, dict) else {}
+    value = roadwheel.get("steering_ratio") if isinstance(roadwheel, dict) else None
+    return float(value) if isinstance(value, (int, float)) and value > 0 else None
+
+
 def provenance(info: dict) -> dict:
     """What the report states about one session's origin: versions, seeds, config hash, commit."""
-    keys = ("config_sha256", "seed", "seeds", "versions", "git_commit", "driver", "status",
-            "simulated", "simulated_handwheel", "simulated_participant", "order", "started", "platform")
+    keys = ("config_sha256", "seed", "seeds", "versions", "git_commit", "git_dirty", "software", "python",
+            "driver", "status", "simulated", "simulated_handwheel", "simulated_participant", "order", "collected",
+            "platform")
     out = {k: info[k] for k in keys if k in info}
     nested = info.get("provenance")
     if isinstance(nested, dict):
@@ -174,7 +184,7 @@ def load_study(study_dir: Path) -> StudyData:
     sessions, ratings, trials, problems = [], [], [], []
     cond_order: list[str] = []
     factor_order: list[str] = []
-    scale = lock_angle = None
+    scale = lock_angle = ratio = None
     labels: dict[str, str] = {}
     for paths in all_paths:
         info = read_session_info(paths)
@@ -185,6 +195,7 @@ def load_study(study_dir: Path) -> StudyData:
         scale = scale or config_scale(config)
         lock_angle = lock_angle or config_lock_angle(config)
         labels = labels or factor_labels(config)
+        ratio = ratio or config_steering_ratio(config)
         sessions.append({"participant_id": paths.subject, "session": paths.session,
                          "status": info.get("status", "unknown"), "simulated": _session_simulated(info),
                          "provenance": provenance(info)})
@@ -212,7 +223,7 @@ def load_study(study_dir: Path) -> StudyData:
         found_c += [c for c in dict.fromkeys(trials_df["condition"].dropna().astype(str)) if c not in found_c]
     found_f = list(dict.fromkeys(ratings_df["factor"].dropna().astype(str)))
     return StudyData(study_dir, ratings_df, trials_df, sessions, ordered(cond_order, found_c),
-                     ordered(factor_order, found_f), scale, lock_angle, problems, labels)
+                     ordered(factor_order, found_f), scale, lock_angle, problems, labels, ratio)
 
 
 def target_of(value: Any) -> dict:

@@ -146,3 +146,15 @@ def test_simulated_column_in_a_ratings_table_sets_the_banner(tmp_path):
     table.write_text("\n".join(lines) + "\n")
     result = analyze_ratings(table, tmp_path / "out", echo=lambda line: None)
     assert result.simulated and "SIMULATED DATA" in (result.out / "report.html").read_text()
+
+
+def test_cell_formatting():
+    import numpy as np
+
+    from analysis.report import fmt
+
+    assert fmt(None) == "n/a" and fmt(float("nan")) == "n/a" and fmt(np.float64("nan")) == "n/a"
+    assert fmt(np.bool_(True)) == "yes" and fmt(False) == "no"
+    assert fmt(9162000000000000000) == "9162000000000000000" and fmt(np.int64(6)) == "6"
+    assert fmt(0.0004, "p") == "< .001" and fmt(0.0312, "p") == ".031" and fmt(1.0, "p") == "1.000"
+    assert fmt(2.0, "int") == "2" and fmt(float("inf"), "int") == "inf" and fmt(0.123456) == "0.1235"
