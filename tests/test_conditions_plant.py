@@ -141,3 +141,12 @@ def test_reset_restarts_bit_identically():
     first = [plant.step(0.3, 0.1) for _ in range(300)]
     plant.reset()
     assert [plant.step(0.3, 0.1) for _ in range(300)] == first
+
+
+@pytest.mark.parametrize("speed_kmh", [0.0, 30.0, 60.0, 120.0, 200.0])
+def test_default_plant_settles_at_every_speed(speed_kmh):
+    """The soft paper PD against the lagged aligning torque: no limit cycle (frictionless, the hard case)."""
+    p = PlantParams(roadwheel=FRICTIONLESS_RW, sensor=IDEAL_SENSOR, vehicle=VehicleParams(speed_kmh=speed_kmh))
+    plant = RoadwheelPlant(p)
+    errors = [plant.step(0.2, 0.0).position_error for _ in range(8000)]
+    assert np.ptp(errors[-2000:]) < 1e-4
