@@ -122,9 +122,10 @@ def derive_tables(events: Iterable[dict]) -> tuple[list[dict], list[dict]]:
         elif kind == "rating":
             key = (e.get("condition"), e.get("factor"))
             values = history.setdefault(key, [])
-            for v in [*(e.get("previous") or []), e.get("rating")]:
-                if not values or values[-1] != v:
-                    values.append(v)
+            previous = list(e.get("previous") or [])
+            if previous and values[-len(previous):] != previous:
+                values.extend(previous)  # earlier answers of this prompt that were not journalled one by one
+            values.append(e.get("rating"))
             final[key] = e
     ratings = []
     for key, e in final.items():

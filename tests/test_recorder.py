@@ -140,6 +140,11 @@ def test_derive_tables_keeps_every_attempt_and_each_result_once():
     assert ratings[0]["answered"] == 108.0 and ratings[0]["block"] == 1 and ratings[0]["code"] == "B"
 
 
+def test_a_final_answer_carrying_all_its_earlier_values_in_previous():
+    events = [{"event": "rating", "condition": "c", "factor": "f", "rating": 8, "previous": [3, 5]}]
+    assert derive_tables(events)[1][0]["changes"] == "3,5"
+
+
 def test_derive_tables_is_idempotent_on_repeated_events():
     events = _session_events()
     once = derive_tables(events)
@@ -175,3 +180,42 @@ def test_write_tables_from_the_journal_after_a_power_cut(tmp_path):
 
 def test_required_columns_are_documented_with_units():
     assert set(REQUIRED_COLUMNS) <= set(recorder.UNITS)
+
+
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+OUTCOMES = st.sampled_from(["failed", "aborted", "skipped", "interrupted"])
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    trials=st.lists(st.lists(OUTCOMES, max_size=3), min_size=1, max_size=6),
+    answers=st.lists(st.lists(st.integers(1, 10), min_size=1, max_size=4), min_size=1, max_size=4),
+)
+def test_exactly_once_for_any_history_of_reruns_and_changes(trials, answers):
+    events = [{"event": "session_started", "subject": "sub-01", "session": "ses-01", "simulated": False}]
+    for i, failures in enumerate(trials):
+        for attempt, outcome in enumerate([*failures, "completed"], start=1):
+            events.append({"event": "trial_started", "condition": "c", "trial_id": f"t{i}", "attempt": attempt})
+            if outcome == "interrupted":
+                events.append({"event": "session_resumed"})
+            else:
+                events.append({"event": "trial_ended", "condition": "c", "trial_id": f"t{i}", "attempt": attempt,
+                               "status": outcome})
+    for j, values in enumerate(answers):  # each factor answered, then changed within the prompt
+        for k, v in enumerate(values):
+            events.append({"event": "rating", "condition": "c", "factor": f"f{j}", "rating": v,
+                           "previous": values[:k]})
+    rows, ratings = derive_tables(events)
+    assert len(rows) == sum(len(f) + 1 for f in trials)
+    assert len({(r["trial_id"], r["attempt"]) for r in rows}) == len(rows)
+    assert sorted(r["trial_id"] for r in rows if r["status"] == "completed") == sorted(f"t{i}" for i in range(len(trials)))
+    for i, failures in enumerate(trials):
+        mine = [r["status"] for r in rows if r["trial_id"] == f"t{i}"]
+        expected = [("aborted" if o == "interrupted" else o) for o in failures]
+        assert mine == [*expected, "completed"]
+    assert [r["factor"] for r in ratings] == [f"f{j}" for j in range(len(answers))]
+    for r, values in zip(ratings, answers):
+        assert r["rating"] == values[-1]
+        assert r["changes"] == (",".join(map(str, values[:-1])) or None)
