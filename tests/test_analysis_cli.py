@@ -24,15 +24,22 @@ def test_analyze_a_study_folder_to_an_out_folder(study, tmp_path):
     assert (tmp_path / "out" / "report.html").is_file() and (tmp_path / "out" / "stats.json").is_file()
 
 
-def _one_sentence(result: subprocess.CompletedProcess, fragment: str) -> None:
-    assert result.returncode == 2, (result.stdout, result.stderr)
-    assert "Traceback" not in result.stderr
-    lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("study analyze: error:"), result.stderr
+def _one_sentence(code: int, stderr: str, fragment: str) -> None:
+    assert code == 2, stderr
+    assert "Traceback" not in stderr
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("study analyze: error:"), stderr
     assert fragment in lines[0]
 
 
-def test_bad_inputs_are_one_sentence(study, tmp_path):
+def test_a_bad_folder_is_one_sentence_in_a_real_process(tmp_path):
+    result = run_study(str(tmp_path))
+    _one_sentence(result.returncode, result.stderr, "holds no sessions")
+
+
+def test_bad_inputs_are_one_sentence(study, tmp_path, capsys):
+    from study.cli import main
+
     empty = tmp_path / "empty"
     empty.mkdir()
     garbage = tmp_path / "ratings.tsv"
@@ -61,4 +68,6 @@ def test_bad_inputs_are_one_sentence(study, tmp_path):
         (("--ratings", str(held / "stats.json"), "--out", str(held)), "would overwrite its input"),
     ]
     for args, fragment in cases:
-        _one_sentence(run_study(*args), fragment)
+        capsys.readouterr()
+        code = main(["analyze", *args])
+        _one_sentence(code, capsys.readouterr().err, fragment)
