@@ -50,7 +50,7 @@ requests = st.one_of(
     st.sampled_from([math.nan, math.inf, -math.inf, 0.0, 8.0, -8.0, 30.0, 30.5]),
 )
 ticks = st.tuples(
-    requests,
+    st.one_of(requests, st.tuples(st.just("step"), st.floats(-3.0, 3.0))),  # or: last request + x slew steps
     st.floats(-2.7, 2.7),  # theta: beyond the default cut-off of 2.356 rad sometimes
     st.floats(-25.0, 25.0),  # omega: beyond the latch speed sometimes
     st.sampled_from([Fault.NONE] * 8 + [Fault.NOT_ARMED, Fault.WATCHDOG, Fault.BUS]),
@@ -68,13 +68,17 @@ limit_sets = st.builds(
 @settings(max_examples=300, deadline=None)
 @given(limits=limit_sets, sequence=st.lists(ticks, min_size=1, max_size=300))
 def test_supervisor_invariants(limits, sequence):
-    """|out| <= max torque; |step| <= slew*dt on fault-free ticks; zero from a fault until re-arm."""
+    """|out| <= max torque; |step| <= slew*dt on fault-free ticks; zero from a fault until re-arm; no torque of its own."""
     events = []
     sup = SafetySupervisor(limits, DT, on_fault=events.append)
     sup.arm(0.0)
     prev = 0.0
     key = 0
+    last = 0.0
     for k, (tau, theta, omega, faults, roll) in enumerate(sequence):
+        if isinstance(tau, tuple):  # near the last request: exercises the slew limit's edge
+            tau = (last if math.isfinite(last) else 0.0) + tau[1] * limits.slew_nm_per_s * DT
+        last = tau
         if roll == 2:
             sup.arm(k * DT)
             prev = 0.0  # arming restarts from zero torque (the soft start)
@@ -92,9 +96,11 @@ def test_supervisor_invariants(limits, sequence):
             assert abs(out - prev) <= limits.slew_nm_per_s * DT * (1 + 1e-9)
         if sup.latched is not None:
             assert out == 0.0
-        if out != 0.0:  # torque flows only through a running or ramping supervisor
+        if out != 0.0:  # torque flows only through a running or ramping supervisor ...
             assert sup.phase in (Phase.RAMPING, Phase.RUNNING)
-            assert math.copysign(1.0, out) == math.copysign(1.0, tau)
+            # ... and never outside the span of the previous output, zero and the request: the
+            # supervisor scales, clips and slews the law's torque but adds none of its own.
+            assert min(prev, 0.0, tau) - 1e-12 <= out <= max(prev, 0.0, tau) + 1e-12
         prev = out
 
 
