@@ -78,18 +78,17 @@ def derive_seed(*parts: object) -> int:
 
 
 def tremor(seed: int, n: int, dt: float, rms: float, band: tuple[float, float]) -> np.ndarray:
-    """Band-limited Gaussian noise of the given RMS: white noise through a Butterworth band-pass."""
-    from scipy import signal
-
+    """Band-limited Gaussian noise of the given RMS: white noise with its spectrum cut to the band (FFT)."""
     if n <= 0 or rms == 0:
         return np.zeros(max(n, 0))
     nyquist = 0.5 / dt
     if band[1] >= nyquist:
         raise ValueError(f"tremor band {band} Hz must lie below the Nyquist frequency {nyquist} Hz")
-    sos = signal.butter(2, band, btype="bandpass", fs=1.0 / dt, output="sos")
     rng = np.random.default_rng(seed)
-    warmup = int(round(1.0 / dt))  # let the filter settle before the trial starts
-    noise = signal.sosfilt(sos, rng.standard_normal(n + warmup))[warmup:]
+    spectrum = np.fft.rfft(rng.standard_normal(n))
+    f = np.fft.rfftfreq(n, dt)
+    spectrum[(f < band[0]) | (f > band[1])] = 0.0
+    noise = np.fft.irfft(spectrum, n)
     std = float(np.std(noise))
     return noise * (rms / std) if std > 0 else noise
 

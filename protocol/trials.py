@@ -256,6 +256,8 @@ def build_trials(trials: Mapping, lock_angle: float) -> list[Trial]:
     return {angles_deg, sides, hold_s, record_s, ramp_deg_s, repeats}; lock {sides, hold_s,
     timeout_s}; sweep {frequencies_hz, amplitude_deg, cycles, min_duration_s}. Order: the
     familiarisation, the returns (each side, each angle, each repeat), the locks, the sweeps.
+    The (simulated) participant turns to a lock at the same speed the return trials turn at
+    (return.ramp_deg_s).
     """
     out: list[Trial] = []
     fam_s = float(trials.get("familiarisation_s", 0))
@@ -299,6 +301,7 @@ def build_trials(trials: Mapping, lock_angle: float) -> list[Trial]:
             {"side": side, "lock_deg": lock_angle / DEG, "hold_s": hold},
             side=SIDES[side],
             lock_angle=lock_angle,
+            ramp_speed=float(ret["ramp_deg_s"]) * DEG,
             hold_s=hold,
         )
         out.append(_with_duration(trial, min(trial.approach_s + hold + 0.5, float(lock["timeout_s"]))))

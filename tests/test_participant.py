@@ -65,8 +65,8 @@ def test_tremor_has_the_set_rms_and_its_power_in_the_8_to_12_hz_band():
     assert np.std(x) == pytest.approx(0.05, rel=1e-9)
     spectrum = np.abs(np.fft.rfft(x)) ** 2
     f = np.fft.rfftfreq(len(x), DT)
-    in_band = spectrum[(f >= 6) & (f <= 14)].sum() / spectrum.sum()
-    assert in_band > 0.8
+    in_band = spectrum[(f >= 8) & (f <= 12)].sum() / spectrum.sum()
+    assert in_band == pytest.approx(1.0)
     assert np.array_equal(x, tremor(7, 20000, DT, 0.05, (8.0, 12.0)))  # seeded
 
 

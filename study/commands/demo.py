@@ -1,9 +1,12 @@
 """`study demo`: the whole study against the simulated handwheel and simulated participants, then the analysis.
 
 The demo uses the shipped configuration with a short trial profile (`DEMO_TRIALS`): every trial
-type is kept (familiarisation, returns from both sides, both locks, sweeps from 0.1 to 2 Hz) but
-with fewer angles and frequencies and shorter holds, so six subjects finish in seconds. The
-profile is written as `study.toml` beside the data and recorded in every session's snapshot.
+type is kept (familiarisation, returns from both sides, both locks, sweeps from 0.2 to 2 Hz) but
+with fewer angles and frequencies, one cycle per sweep and shorter holds, so six subjects finish
+in seconds. The profile is written as `study.toml` beside the data and recorded in every
+session's snapshot. Sessions run in parallel worker processes (up to the number of cores); the
+condition orders are assigned beforehand, in subject order, so the demo's data do not depend on
+which worker finishes first.
 """
 
 from __future__ import annotations
@@ -11,9 +14,11 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 from collections.abc import Mapping
 from typing import Any
 
+MAX_WORKERS = 4
 HELP = "Run the whole study with simulated handwheels and participants, then analyse it."
 
 #: The demo's trial profile (replaces [trials] of the shipped configuration).
@@ -22,7 +27,7 @@ DEMO_TRIALS: dict[str, Any] = {
     "return": {"angles_deg": [45.0], "sides": ["left", "right"], "hold_s": 0.5, "record_s": 3.0,
                "ramp_deg_s": 90.0, "repeats": 1},
     "lock": {"sides": ["left", "right"], "hold_s": 0.5, "timeout_s": 5.0},
-    "sweep": {"frequencies_hz": [0.1, 0.5, 2.0], "amplitude_deg": 30.0, "cycles": 1.0, "min_duration_s": 1.0},
+    "sweep": {"frequencies_hz": [0.2, 0.5, 2.0], "amplitude_deg": 30.0, "cycles": 1.0, "min_duration_s": 1.0},
 }  # fmt: skip
 
 
@@ -99,11 +104,13 @@ def run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
+    from concurrent.futures import ProcessPoolExecutor
+
+    from protocol import schedule
     from protocol.console import Console
-    from protocol.session import RunRequest, run_session
-    from study.config import config_from_mapping
+    from study.config import config_from_mapping, load_config
     from study.errors import StudyError
-    from study.store import atomic_write_text, ensure_dir
+    from study.store import StudyPaths, atomic_write_text, ensure_dir, init_study, session_status, update_participants
 
     if not 1 <= args.subjects <= 999:
         raise StudyError(f"--subjects must be between 1 and 999, got {args.subjects}")
@@ -120,17 +127,27 @@ def run(args: argparse.Namespace) -> int:
         atomic_write_text(config_file, text)
     started = time.perf_counter()
     console = Console()
-    status: dict[str, int] = {}
+    config = load_config(config_file)
+    study = StudyPaths(out)
+    init_study(out, name=config.study.name, description=config.study.description, pilot=config.study.pilot,
+               simulated=True)
+    todo = []
     for i in range(1, args.subjects + 1):
         subject = f"sub-{i:02d}"
-        from study.store import StudyPaths, session_status
-
-        if session_status(StudyPaths(out).session(subject, 1)) == "completed":
-            status[subject] = 0
-            continue
-        request = RunRequest(subject=subject, session=1, study_dir=out, config_path=config_file,
-                             handwheel="sim", participant="simulated", speed=None)
-        status[subject] = run_session(request, console)
+        if session_status(study.session(subject, 1)) != "completed":
+            schedule.assign(study, subject, 1, conditions=list(config.conditions.ids), study_seed=config.study.seed)
+            todo.append(subject)
+    status = dict.fromkeys((f"sub-{i:02d}" for i in range(1, args.subjects + 1)), 0)
+    workers = max(1, min(len(todo), os.cpu_count() or 1, MAX_WORKERS))
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            results = list(pool.map(_run_subject, [(out, config_file, s) for s in todo]))
+    else:
+        results = [_run_subject((out, config_file, s)) for s in todo]
+    for subject, (code, transcript) in zip(todo, results):
+        status[subject] = code
+        console.out.write(transcript)
+    update_participants(study)
     elapsed = time.perf_counter() - started
     console.say(f"{args.subjects} simulated sessions in {elapsed:.1f} s; analysing {out} ...")
     from analysis.analyze import analyze_study
@@ -141,3 +158,18 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps({"study_dir": str(out), "sessions": status, "report": str(report),
                           "sessions_s": round(elapsed, 3)}))
     return 0 if all(v == 0 for v in status.values()) else 1
+
+
+def _run_subject(job) -> tuple[int, str]:
+    """One simulated subject's session (in a worker process): its exit status and transcript."""
+    import io
+
+    from protocol.console import Console
+    from protocol.session import RunRequest, run_session
+
+    out, config_file, subject = job
+    buffer = io.StringIO()
+    request = RunRequest(subject=subject, session=1, study_dir=out, config_path=config_file, handwheel="sim",
+                         participant="simulated", speed=None)
+    code = run_session(request, Console(buffer, io.StringIO()))
+    return code, buffer.getvalue()
