@@ -4,8 +4,10 @@ Model: subject i rates condition j on a latent scale y_ij = u_i + effect * (j - 
 u_i ~ N(0, subject_sd) (a per-subject intercept), e_ij ~ N(0, 1); the rating is
 round(centre + points_per_sd * y_ij) clipped to the scale. `effect` is thus the standardised shift
 between adjacent conditions (in residual SDs). Each simulated study is analysed as the real one:
-the tie-corrected Friedman chi-square p, and the pairwise Wilcoxon tests (default: exact /
-exact-permutation p) with Holm's correction. Everything is vectorised over the simulated studies.
+the Friedman test's exact p (where the enumeration fits its budget, else or on request the
+tie-corrected chi-square p), and the pairwise Wilcoxon tests (default: exact / exact-permutation
+p) with Holm's correction. Vectorised over the simulated studies; exact Friedman null
+distributions are shared by all studies with the same multiset of rank rows.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.stats import chi2 as chi2_dist
 
-from analysis.stats.friedman import statistic
+from analysis.stats.friedman import batch_exact_p, exact_feasible, statistic
 from analysis.stats.holm import holm
 from analysis.stats.limits import min_attainable_p
 from analysis.stats.pairwise import pairs
@@ -24,6 +26,7 @@ from analysis.stats.signed_rank import METHODS, batch_p
 from study.errors import StudyError
 
 DEFAULT_CONDITIONS = ("spring", "torque_map", "current_based")
+FRIEDMAN_P = ("exact", "chi-square")
 MAX_N, MAX_K, MAX_SIMS = 500, 8, 200_000
 BLOCK_CELLS = 4e6  # simulated studies x null-distribution width per block, to bound memory
 
@@ -42,6 +45,7 @@ class PowerDesign:
     points_per_sd: float = 1.5
     subject_sd: float = 1.0
     method: str = "auto"
+    friedman: str = "exact"
     seed: int = 0
 
     def names(self) -> tuple[str, ...]:
@@ -69,6 +73,8 @@ class PowerDesign:
             raise StudyError("--points-per-sd must be a positive number")
         if not (math.isfinite(self.subject_sd) and self.subject_sd >= 0):
             raise StudyError("--subject-sd must be zero or a positive number")
+        if self.friedman not in FRIEDMAN_P:
+            raise StudyError(f"unknown Friedman p {self.friedman!r}; choose one of {', '.join(FRIEDMAN_P)}")
         if self.method not in METHODS:
             raise StudyError(f"unknown Wilcoxon method {self.method!r}; choose one of {', '.join(METHODS)}")
         return self
@@ -83,15 +89,23 @@ def simulate(rng: np.random.Generator, design: PowerDesign, n: int, effect: floa
     return np.clip(np.rint((lo + hi) / 2.0 + design.points_per_sd * latent), lo, hi)
 
 
-def significant(x: np.ndarray, design: PowerDesign) -> tuple[np.ndarray, np.ndarray]:
+def friedman_p_used(design: PowerDesign, n: int) -> str:
+    """'exact' where the enumeration fits its budget (as in the analysis), else 'chi-square'."""
+    return "exact" if design.friedman == "exact" and exact_feasible(n, design.k) else "chi-square"
+
+
+def significant(x: np.ndarray, design: PowerDesign, cache: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Per simulated study: Friedman p < alpha, and each pair's Holm-adjusted p < alpha (sims, pairs)."""
-    chi2, _ = statistic(x)
-    p_f = np.where(np.isnan(chi2), 1.0, chi2_dist.sf(np.nan_to_num(chi2), design.k - 1))
+    if friedman_p_used(design, x.shape[1]) == "exact":
+        p_f = batch_exact_p(x, cache)
+    else:
+        chi2, _ = statistic(x)
+        p_f = np.where(np.isnan(chi2), 1.0, chi2_dist.sf(np.nan_to_num(chi2), design.k - 1))
     p_pairs = np.stack([batch_p(x[:, :, i] - x[:, :, j], design.method)[1] for i, j in pairs(design.k)], axis=1)
     return p_f < design.alpha, holm(p_pairs) < design.alpha
 
 
-def power_cell(design: PowerDesign, n: int, effect: float) -> dict:
+def power_cell(design: PowerDesign, n: int, effect: float, cache: dict | None = None) -> dict:
     """The rejection rates at one subject count and effect (seeded by seed, n and effect)."""
     rng = np.random.default_rng([design.seed, n, int(round(effect * 1e6))])
     block = max(10, int(BLOCK_CELLS // (n * (n + 1) + 1)))
@@ -100,7 +114,7 @@ def power_cell(design: PowerDesign, n: int, effect: float) -> dict:
     done = 0
     while done < design.sims:
         b = min(block, design.sims - done)
-        f_sig, p_sig = significant(simulate(rng, design, n, effect, b), design)
+        f_sig, p_sig = significant(simulate(rng, design, n, effect, b), design, cache)
         fried += int(f_sig.sum())
         pair_hits += p_sig.sum(axis=0)
         any_hits += int(p_sig.any(axis=1).sum())
@@ -109,7 +123,7 @@ def power_cell(design: PowerDesign, n: int, effect: float) -> dict:
     names = design.names()
     limit = min_attainable_p(n, len(pairs(design.k)), alpha=design.alpha, k=design.k)
     row = {"n": n, "effect": effect, "friedman": fried / design.sims, "any_pair": any_hits / design.sims,
-           "all_pairs": all_hits / design.sims}
+           "all_pairs": all_hits / design.sims, "friedman_p": friedman_p_used(design, n)}
     for (i, j), hits in zip(pairs(design.k), pair_hits):
         row[f"{names[i]}-{names[j]}"] = hits / design.sims
     row.update(p_min_holm=limit["p_min_holm"], pairs_reachable=limit["reachable"])
@@ -121,7 +135,10 @@ def power_table(design: PowerDesign):
     import pandas as pd
 
     design.validate()
-    rows = [power_cell(design, int(n), float(e)) for n in design.n_values for e in design.effects]
+    rows = []
+    for n in design.n_values:
+        cache: dict = {}  # exact Friedman null distributions, shared by the effects at this n
+        rows += [power_cell(design, int(n), float(e), cache) for e in design.effects]
     return pd.DataFrame(rows)
 
 

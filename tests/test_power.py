@@ -16,20 +16,33 @@ def test_six_subjects_never_give_a_holm_significant_pair():
     assert any(n.startswith("At n = 6 no pairwise Wilcoxon test can reach p < .05") for n in notes(PowerDesign()))
 
 
-def test_null_effect_keeps_the_error_rate_near_alpha():
-    row = power_cell(PowerDesign(sims=2000), 12, 0.0)
-    # Friedman's chi-square p at n = 12 with ties: close to alpha; Holm keeps the family below it
+def test_null_effect_keeps_the_error_rate_at_or_below_alpha():
     se = np.sqrt(0.05 * 0.95 / 2000)
-    assert abs(row["friedman"] - 0.05) < 4 * se
+    row = power_cell(PowerDesign(sims=2000), 12, 0.0)
+    # exact permutation tests are valid: P(p < alpha) <= alpha; Holm keeps the family below it
+    assert row["friedman_p"] == "exact" and row["friedman"] <= 0.05 + 3 * se
     assert row["any_pair"] <= 0.05 + 3 * se
+    asymptotic = power_cell(PowerDesign(sims=2000, friedman="chi-square"), 12, 0.0)
+    assert asymptotic["friedman_p"] == "chi-square" and abs(asymptotic["friedman"] - 0.05) < 4 * se
+
+
+def test_exact_friedman_in_batch_equals_one_at_a_time():
+    from analysis.stats.friedman import batch_exact_p, friedman_wide
+
+    x = simulate(np.random.default_rng(5), PowerDesign(), 7, 0.5, 40)
+    cache: dict = {}
+    p = batch_exact_p(x, cache)
+    assert np.allclose(p, [friedman_wide(s)["p_exact"] for s in x])
+    assert 0 < len(cache) <= 40 and np.array_equal(batch_exact_p(x, cache), p)
 
 
 def test_power_grows_with_n_and_effect_and_is_seeded():
-    design = PowerDesign(n_values=(8, 20), effects=(0.3, 1.0), sims=400)
+    design = PowerDesign(n_values=(8, 14), effects=(0.3, 1.0), sims=300)
     table = power_table(design)
     cell = {(r.n, r.effect): r for r in table.itertuples()}
-    assert cell[(20, 1.0)].friedman > cell[(8, 1.0)].friedman > cell[(8, 0.3)].friedman
-    assert cell[(20, 1.0)].any_pair >= cell[(20, 1.0)].all_pairs
+    assert cell[(14, 1.0)].friedman > cell[(8, 1.0)].friedman > cell[(8, 0.3)].friedman
+    assert cell[(14, 1.0)].any_pair > cell[(8, 1.0)].any_pair > cell[(8, 0.3)].any_pair
+    assert cell[(14, 1.0)].any_pair >= cell[(14, 1.0)].all_pairs
     assert table.equals(power_table(design))
 
 
@@ -43,6 +56,7 @@ def test_simulated_ratings_are_on_the_scale():
     ({"n_values": (1,)}, "--n"), ({"effects": (-1.0,)}, "--effect"), ({"k": 1}, "--k"),
     ({"sims": 5}, "--sims"), ({"alpha": 1.5}, "alpha"), ({"scale": (10, 1)}, "--scale"),
     ({"conditions": ("a", "a", "b")}, "--conditions"), ({"method": "magic"}, "Wilcoxon method"),
+    ({"friedman": "approx"}, "Friedman p"),
 ])
 def test_bad_designs_are_refused_in_one_sentence(kwargs, message):
     with pytest.raises(StudyError, match=message):

@@ -56,8 +56,11 @@ def exact_feasible(n: int, k: int) -> bool:
     return work <= EXACT_BUDGET and grid <= EXACT_GRID
 
 
-def exact_p(r2: np.ndarray, t_obs: int) -> float:
-    """P(T >= t_obs) over all within-subject rearrangements of the doubled ranks r2 (n, k)."""
+def exact_null(r2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The exact null distribution of T = sum of squared doubled rank sums, as (values, P(T >= value)).
+
+    It depends only on the multiset of the subjects' rank rows, not on their arrangement.
+    """
     n, k = r2.shape
     width = n * (2 * k - 2) + 1
     dist = np.zeros((width,) * (k - 1))
@@ -72,10 +75,43 @@ def exact_p(r2: np.ndarray, t_obs: int) -> float:
             new[dst] += dist[src]
         dist = new / len(arrangements)
     grids = np.meshgrid(*[np.arange(width) + 2 * n] * (k - 1), indexing="ij", sparse=True)
-    total = n * k * (k + 1)
-    last = total - sum(grids)
+    last = n * k * (k + 1) - sum(grids)
     t = sum(g.astype(np.int64) ** 2 for g in grids) + last.astype(np.int64) ** 2
-    return float(min(1.0, dist[t >= t_obs].sum()))
+    reachable = dist > 0
+    values, where = np.unique(t[reachable], return_inverse=True)
+    mass = np.bincount(where, weights=dist[reachable])
+    return values, np.cumsum(mass[::-1])[::-1]
+
+
+def _tail(values: np.ndarray, tail: np.ndarray, t_obs) -> np.ndarray:
+    i = np.searchsorted(values, t_obs, side="left")
+    return np.where(i < len(values), tail[np.minimum(i, len(values) - 1)], 0.0).clip(0.0, 1.0)
+
+
+def exact_p(r2: np.ndarray, t_obs: int) -> float:
+    """P(T >= t_obs) over all within-subject rearrangements of the doubled ranks r2 (n, k)."""
+    values, tail = exact_null(r2)
+    return float(_tail(values, tail, t_obs))
+
+
+def batch_exact_p(x: np.ndarray, cache: dict | None = None) -> np.ndarray:
+    """Exact p of many data sets (S, n, k) at once: one null distribution per distinct multiset of rows
+    (kept in `cache`, if given, for the next batch)."""
+    r2 = np.sort(doubled_ranks(x), axis=-1)
+    n, k = r2.shape[-2:]
+    t_obs = statistic(x)[1]  # from the observed arrangement (r2 is sorted within rows)
+    codes = np.sort((r2 * (2 * k + 1) ** np.arange(k)).sum(axis=-1), axis=-1)  # one integer per sorted row
+    groups: dict[bytes, list[int]] = {}
+    for i, row in enumerate(codes):
+        groups.setdefault(row.tobytes(), []).append(i)
+    p = np.empty(len(codes))
+    cache = {} if cache is None else cache
+    for key, members in groups.items():
+        if key not in cache:
+            cache[key] = exact_null(r2[members[0]])
+        values, tail = cache[key]
+        p[members] = _tail(values, tail, t_obs[members])
+    return p
 
 
 def monte_carlo_p(r2: np.ndarray, t_obs: int, resamples: int, seed: int) -> float:

@@ -23,6 +23,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--subject-sd", type=float, default=1.0,
                    help="SD of the per-subject random intercept, in residual SDs (default: 1.0)")
     p.add_argument("--method", default="auto", help="Wilcoxon p method: auto, exact, permutation, normal, r")
+    p.add_argument("--friedman", default="exact", metavar="P",
+                   help="Friedman p: exact (as the analysis, where feasible) or chi-square (default: exact)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--out", metavar="DIR", help="write power.tsv and power.png into this folder")
     p.add_argument("--force", action="store_true", help="replace power.tsv and power.png if they exist")
@@ -37,11 +39,11 @@ def _console_table(table, design, notes) -> None:
 
     pair_cols = [c for c in table.columns if "-" in c and c not in ("n", "effect")]
     t = Table(title=f"Power at alpha = {design.alpha:g} ({design.sims} simulated studies per row)")
-    for name in ["n", "effect", "Friedman", "any pair (Holm)", "all pairs", *pair_cols, "min p (Holm)"]:
+    for name in ["n", "effect", "Friedman p", "Friedman", "any pair (Holm)", "all pairs", *pair_cols, "min p (Holm)"]:
         t.add_column(name, justify="right")
     for row in table.to_dict("records"):
         min_p = f"{row['p_min_holm']:.2g}" + ("" if row["pairs_reachable"] else " (unreachable)")
-        t.add_row(str(row["n"]), f"{row['effect']:g}", f"{row['friedman']:.2f}", f"{row['any_pair']:.2f}",
+        t.add_row(str(row["n"]), f"{row['effect']:g}", row["friedman_p"], f"{row['friedman']:.2f}", f"{row['any_pair']:.2f}",
                   f"{row['all_pairs']:.2f}", *[f"{row[c]:.2f}" for c in pair_cols], min_p)
     console = Console(width=None if sys.stdout.isatty() else 160)
     console.print(t)
@@ -61,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     design = PowerDesign(n_values=tuple(args.n), effects=tuple(args.effect), k=args.k,
                          conditions=tuple(args.conditions or ()), sims=args.sims, alpha=args.alpha,
                          scale=(args.scale[0], args.scale[1]), points_per_sd=args.points_per_sd,
-                         subject_sd=args.subject_sd, method=args.method, seed=args.seed).validate()
+                         subject_sd=args.subject_sd, method=args.method, friedman=args.friedman,
+                         seed=args.seed).validate()
     files = {}
     if args.out:
         out = Path(args.out)
@@ -81,7 +84,8 @@ def run(args: argparse.Namespace) -> int:
             "design": {"n": list(design.n_values), "effects": list(design.effects), "k": design.k,
                        "conditions": list(design.names()), "sims": design.sims, "alpha": design.alpha,
                        "scale": list(design.scale), "points_per_sd": design.points_per_sd,
-                       "subject_sd": design.subject_sd, "method": design.method, "seed": design.seed},
+                       "subject_sd": design.subject_sd, "method": design.method, "friedman": design.friedman,
+                       "seed": design.seed},
             "rows": table.to_dict("records"), "notes": text,
             "files": {k: str(v) for k, v in files.items()}}), indent=2))
     else:
