@@ -5,8 +5,8 @@
 
 The same code runs paced in real time (RealTimeClock) or as fast as possible (SimulatedClock);
 it knows nothing of which law, plant or driver it runs. Zero torque is sent on every way out of
-`run`, and `zero_torque_on_exit` turns SIGTERM/SIGHUP into an exception so a whole session's
-`finally` blocks run and the wheel goes limp.
+`run`, and `zero_torque_on_exit` turns SIGTERM/SIGHUP/SIGINT into exceptions (once) so a whole
+session's `finally` blocks run and the wheel goes limp.
 """
 
 from __future__ import annotations
@@ -180,12 +180,29 @@ class ControlLoop:
 
 @contextlib.contextmanager
 def zero_torque_on_exit(driver: Handwheel) -> Iterator[Handwheel]:
-    """Around a whole session: SIGTERM/SIGHUP raise Terminated; on any exit, zero torque and disarm."""
+    """Around a whole session: on any exit, zero torque and disarm; signals unwind it cleanly.
+
+    SIGTERM and SIGHUP raise Terminated and SIGINT raises KeyboardInterrupt, each only once: a
+    second signal while the session unwinds is ignored, so it cannot cut the zeroing short. The
+    previous handlers are restored on exit. (Handlers can only be installed from the main thread;
+    elsewhere the guard still zeroes and disarms on exit.)
+    """
     previous: dict[int, Any] = {}
+    fired: list[int] = []
+
+    def handler(signum: int, frame: object) -> None:
+        if fired:
+            return  # already unwinding
+        fired.append(signum)
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        raise Terminated(signum)
+
     if threading.current_thread() is threading.main_thread():
-        for signum in (signal.SIGTERM, getattr(signal, "SIGHUP", None)):
+        for name in ("SIGTERM", "SIGHUP", "SIGINT"):
+            signum = getattr(signal, name, None)
             if signum is not None:
-                previous[signum] = signal.signal(signum, _raise_terminated)
+                previous[signum] = signal.signal(signum, handler)
     try:
         yield driver
     finally:
@@ -193,9 +210,5 @@ def zero_torque_on_exit(driver: Handwheel) -> Iterator[Handwheel]:
             driver.command(0.0)
         with contextlib.suppress(Exception):
             driver.disarm()
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-
-
-def _raise_terminated(signum: int, frame: object) -> None:
-    raise Terminated(signum)
+        for signum, old in previous.items():
+            signal.signal(signum, old)

@@ -36,7 +36,7 @@ COLUMNS: tuple[str, ...] = (
     "faults",  # device fault flags (integer)
     "safety",  # supervisor phase (integer, protocol.safety.Phase)
     "lateness_us",  # how late the tick started against its deadline [us]
-    "compute_us",  # the tick's work, read to command and bookkeeping, excluding waiting [us]
+    "compute_us",  # the tick's work from read to command and device step, excluding waiting [us]
 )
 INTEGER_COLUMNS = frozenset({"faults", "safety"})
 #: Columns measured on the host's clock: never bit-identical between two runs.

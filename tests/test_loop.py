@@ -203,6 +203,25 @@ def test_sigterm_inside_the_guard_zeroes_and_disarms():
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+@pytest.mark.parametrize(("name", "raised"), [("SIGTERM", Terminated), ("SIGINT", KeyboardInterrupt)])
+def test_a_second_signal_cannot_cut_the_unwinding_short(name, raised):
+    signum = getattr(signal, name)
+    before = signal.getsignal(signum)
+    wheel = SimulatedHandwheel(FRICTIONLESS, DT)
+    wheel.connect()
+    wheel.arm()
+    wheel.command(1.0)
+    with zero_torque_on_exit(wheel):
+        with pytest.raises(raised):
+            os.kill(os.getpid(), signum)
+            time.sleep(1.0)  # the signal interrupts this
+        os.kill(os.getpid(), signum)  # ignored while unwinding: no exception here
+        time.sleep(0.01)
+        assert wheel.motor_torque == 1.0  # the guard zeroes on exit, not before
+    assert wheel.motor_torque == 0.0 and not wheel.enabled
+    assert signal.getsignal(signum) is before
+
+
 def test_guard_disarms_at_a_normal_end():
     loop, wheel, *_ = make_loop()
     with zero_torque_on_exit(wheel):
