@@ -1,0 +1,43 @@
+"""The analysis of what `study demo` records (the simulated runner end to end)."""
+
+import json
+import math
+import subprocess
+import sys
+
+import pandas as pd
+import pytest
+
+from study.store import StudyPaths, read_json, read_trials
+
+
+@pytest.mark.slow
+def test_the_demo_study_is_analysed_from_its_recorded_files(tmp_path):
+    from study.commands.demo import DEMO_TRIALS
+
+    folder = tmp_path / "demo"
+    run = subprocess.run([sys.executable, "-m", "study", "demo", "--out", str(folder), "--subjects", "2"],
+                         capture_output=True, text=True, timeout=600)
+    assert run.returncode == 0, run.stderr[-2000:]
+    out = folder / "derivatives" / "analysis"
+    stats = json.loads((out / "stats.json").read_text())
+    assert stats["simulated"] is True and stats["n_subjects"] == 2
+    assert stats["conditions"] == ["spring", "torque_map", "current_based"]
+    html = (out / "report.html").read_text()
+    assert "SIMULATED DATA" in html
+    for paths in StudyPaths(folder).sessions():
+        assert read_json(paths.session_json)["config_sha256"][:16] in html
+
+    metrics = pd.read_csv(out / "metrics.tsv", sep="\t", na_values=["n/a"], keep_default_na=False)
+    trials = read_trials(folder)
+    completed = trials[trials["status"] == "completed"].drop_duplicates(["participant_id", "condition", "trial_id"])
+    assert len(metrics) == len(completed)
+    sweeps = metrics[metrics["trial_type"] == "sweep"]
+    assert sorted(set(sweeps["frequency_hz"])) == sorted(DEMO_TRIALS["sweep"]["frequencies_hz"])
+    assert sweeps["loop_area_j"].gt(0).all() and sweeps["hysteresis_half_width_rad"].notna().all()
+    returns = metrics[metrics["trial_type"] == "return"]
+    release = math.radians(DEMO_TRIALS["return"]["angles_deg"][0])
+    assert returns["return_time_s"].between(0, DEMO_TRIALS["return"]["record_s"]).all()
+    assert (returns["overshoot_rad"] < release).all()
+    locks = metrics[metrics["trial_type"] == "lock"]
+    assert locks["wall_penetration_rad"].gt(0).all() and locks["wall_contacts"].ge(1).all()
