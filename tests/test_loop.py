@@ -57,16 +57,20 @@ class Spring:
         return -self.k * x.theta
 
 
-def make_loop(limits=PASS_THROUGH, theta0=0.2, clock=None, law=None, hand=None):
-    wheel = SimulatedHandwheel(FRICTIONLESS, DT, theta0=theta0)
+def armed_loop(wheel, plant, law, limits, clock, speed_mps=16.7, hand=None):
+    """Connect and arm the wheel, put the hand on it, arm a supervisor: (loop, wheel, supervisor, fault events)."""
     wheel.connect()
     wheel.arm()
     wheel.attach_hand(hand)
     events = []
-    sup = SafetySupervisor(limits, DT, on_fault=events.append)
+    sup = SafetySupervisor(limits, wheel.dt, on_fault=events.append)
     sup.arm(0.0)
-    loop = ControlLoop(wheel, FollowingPlant(), law or Spring(), sup, clock or SimulatedClock(DT), speed_mps=16.7)
-    return loop, wheel, sup, events
+    return ControlLoop(wheel, plant, law, sup, clock, speed_mps=speed_mps), wheel, sup, events
+
+
+def make_loop(limits=PASS_THROUGH, theta0=0.2, clock=None, law=None, hand=None):
+    return armed_loop(SimulatedHandwheel(FRICTIONLESS, DT, theta0=theta0), FollowingPlant(), law or Spring(),
+                      limits, clock or SimulatedClock(DT), hand=hand)
 
 
 def test_spring_free_decay_matches_the_damped_oscillator():

@@ -12,9 +12,9 @@ from conditions.roadwheel import RoadwheelPlant
 from conditions.walls import WallParams
 from protocol.clock import SimulatedClock
 from protocol.handwheel.sim import SimulatedHandwheel
-from protocol.loop import ControlLoop
-from protocol.safety import FaultKind, Phase, SafetyLimits, SafetySupervisor, check_wall_passivity
+from protocol.safety import FaultKind, Phase, SafetyLimits, check_wall_passivity
 from protocol.telemetry import COLUMNS, TIMING_COLUMNS
+from test_loop import armed_loop  # the shared wheel/supervisor/loop set-up
 
 PARAMS = PlantParams()
 DT = PARAMS.dt
@@ -30,14 +30,7 @@ def sine_hand(t, theta, omega):
 
 def loop_for(law, limits, hand, theta0=0.0):
     wheel = SimulatedHandwheel(PARAMS.handwheel, DT, theta0=theta0, torque_limit_nm=20.0)
-    wheel.connect()
-    wheel.arm()
-    wheel.attach_hand(hand)
-    events = []
-    sup = SafetySupervisor(limits, DT, on_fault=events.append)
-    sup.arm(0.0)
-    loop = ControlLoop(wheel, RoadwheelPlant(PARAMS), law, sup, SimulatedClock(DT), speed_mps=PARAMS.vehicle.speed)
-    return loop, wheel, sup, events
+    return armed_loop(wheel, RoadwheelPlant(PARAMS), law, limits, SimulatedClock(DT), PARAMS.vehicle.speed, hand)
 
 
 @pytest.mark.parametrize("law_id", ["spring", "torque_map", "current_based"])
