@@ -162,8 +162,7 @@ def _analyse(ratings: Any, out: Path, *, scale, conditions, factors, method: str
 
     check, summary, desc = _stats(ratings, scale, conditions, factors, method, seed)
     summary = plain(summary)
-    if study is not None and study.problems:
-        summary["problems"] = list(study.problems) + list(summary.get("problems") or [])
+    read_problems = list(study.problems) if study is not None else []  # session files, then telemetry
     summary["simulated"] = simulated
     summary["source"] = source
     ensure_dir(out)
@@ -190,7 +189,7 @@ def _analyse(ratings: Any, out: Path, *, scale, conditions, factors, method: str
         from analysis.metrics import metric_rating_correlations, metrics_table
 
         traces = _Traces(study.lock_angle)
-        metrics = metrics_table(study, on_trial=traces)
+        metrics = metrics_table(study, on_trial=traces, problems=read_problems)
         _write_tsv(out / "metrics.tsv", metrics)
         files.append("metrics.tsv")
         correlations = metric_rating_correlations(metrics, check.data)
@@ -216,6 +215,7 @@ def _analyse(ratings: Any, out: Path, *, scale, conditions, factors, method: str
     if study is not None:
         _write_tsv(out / "ratings.tsv", study.ratings)
         files.append("ratings.tsv")
+    summary["problems"] = read_problems + list(summary.get("problems") or [])
     files += ["stats.json", "report.html"]
     atomic_write_text(out / "stats.json", json.dumps(summary, indent=2, allow_nan=False) + "\n")
     content = ReportContent(

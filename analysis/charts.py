@@ -85,7 +85,7 @@ def _wide(data: Any, factor: str, conditions: list[str]) -> tuple[np.ndarray, li
 def evaluation_chart(data: Any, conditions: list[str], factors: list[str], scale: tuple[float, float] | None,
                      names: dict[str, str] | None = None):
     """Fig. 19 style: mean rating per condition for each factor, within-subject 95 % CI, subjects as points."""
-    fig = _figure(max(6.0, 1.9 * len(factors) + 1.5), 4.2, left=0.08, right=0.98, bottom=0.1, top=0.92)
+    fig = _figure(max(6.0, 1.9 * len(factors) + 1.5), 4.6, left=0.08, right=0.98, bottom=0.2, top=0.93)
     ax = fig.add_subplot()
     cols = colours(conditions)
     width = 0.8 / max(1, len(conditions))
@@ -107,10 +107,11 @@ def evaluation_chart(data: Any, conditions: list[str], factors: list[str], scale
     ax.set_xticks(range(len(factors)), [label(f, names) for f in factors])
     ax.set_ylabel("Rating (mean, 95 % within-subject CI)")
     if scale:
-        ax.set_ylim(scale[0] - 0.5 if scale[0] > 0 else scale[0], scale[1] + 0.5)
+        ax.set_ylim(min(0.0, scale[0]), scale[1] + 0.5)
     ax.set_title("Evaluation chart")
     ax.grid(axis="y", alpha=0.3, zorder=0)
-    ax.legend(loc="upper left", fontsize=8, frameon=False, ncols=min(3, len(conditions)))
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.08), fontsize=8, frameon=False,
+              ncols=min(4, len(conditions)))
     return fig
 
 
@@ -127,7 +128,8 @@ def paired_chart(data: Any, conditions: list[str], factors: list[str], scale: tu
             ax.plot(x, row, color="0.45", lw=0.8, marker="o", ms=3)
         if wide.size:
             ax.plot(x, wide.mean(axis=0), color="black", lw=2.2, marker="s", ms=5, label="mean")
-        ax.set_xticks(x, [label(c) for c in conditions], rotation=20, fontsize=8)
+        ax.set_xticks(x, [label(c) for c in conditions], rotation=25, ha="right", fontsize=8)
+        ax.set_xlim(-0.3, len(conditions) - 0.7)
         ax.set_title(f"{label(factor, names)} (n = {len(subjects)})", fontsize=9)
         if scale:
             ax.set_ylim(scale[0] - 0.5, scale[1] + 0.5)

@@ -218,15 +218,17 @@ def trial_metrics(trial_type: str, telemetry: Any, target: dict, lock_angle: flo
     return row
 
 
-def metrics_table(data: Any, on_trial: Any = None):
+def metrics_table(data: Any, on_trial: Any = None, problems: list[str] | None = None):
     """One row per completed trial (the last completed attempt) with its metrics, as a DataFrame.
 
     `on_trial(record, telemetry, values)` is called for each trial read (the figures use it, so each
-    telemetry file is read once).
+    telemetry file is read once). A missing or unreadable telemetry file leaves that trial out and
+    adds a sentence to `problems` (the rest of the study is still analysed).
     """
     import pandas as pd
 
     from analysis.tidy import target_of
+    from study.errors import StudyError
     from study.store import read_telemetry
 
     trials = data.trials
@@ -242,7 +244,13 @@ def metrics_table(data: Any, on_trial: Any = None):
         path = rec.get("telemetry_path")
         if not isinstance(path, str):
             continue
-        telemetry = read_telemetry(path)
+        try:
+            telemetry = read_telemetry(path)
+        except StudyError as exc:
+            if problems is not None:
+                problems.append(f"{rec.get('participant_id')} {rec.get('condition')} {rec.get('trial_id')}: {exc}; "
+                                "its metrics are left out.")
+            continue
         values = trial_metrics(str(rec.get("trial_type")), telemetry, target_of(rec.get("target")), data.lock_angle,
                                data.steering_ratio)
         rows.append({**{k: rec.get(k) for k in keys}, **values})

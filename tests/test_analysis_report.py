@@ -158,3 +158,16 @@ def test_cell_formatting():
     assert fmt(9162000000000000000) == "9162000000000000000" and fmt(np.int64(6)) == "6"
     assert fmt(0.0004, "p") == "< .001" and fmt(0.0312, "p") == ".031" and fmt(1.0, "p") == "1.000"
     assert fmt(2.0, "int") == "2" and fmt(float("inf"), "int") == "inf" and fmt(0.123456) == "0.1235"
+
+
+def test_a_missing_telemetry_file_is_a_problem_and_the_rest_is_analysed(tmp_path):
+    s = make_study(tmp_path / "s", subjects=3, seed=4, sweep_hz=(1.0,))
+    lost = next((s.dir / "sub-02" / "ses-01" / "telemetry").glob("*lock-left*"))
+    lost.unlink()
+    printed = []
+    result = analyze_study(s.dir, tmp_path / "out", echo=printed.append)
+    stats = json.loads((result.out / "stats.json").read_text())
+    assert any("sub-02" in p and "lock-left" in p and "does not exist" in p for p in stats["problems"])
+    assert any("lock-left" in line for line in printed if line.startswith("problem:"))
+    metrics = (result.out / "metrics.tsv").read_text().splitlines()
+    assert len(metrics) - 1 == 3 * 3 * 5 - 1
