@@ -19,11 +19,13 @@ _BLOCK = 4096
 class CurrentSensor:
     """A stateful sensor sampled once per tick; `reset()` restarts its filter and noise stream."""
 
-    __slots__ = ("p", "_alpha", "_y", "_rng", "_noise", "_k")
+    __slots__ = ("p", "_alpha", "_y", "_rng", "_noise", "_k", "_on", "_offset", "_noisy", "_range", "_res")
 
     def __init__(self, p: SensorParams, dt: float) -> None:
         self.p = p
         self._alpha = 1.0 - math.exp(-2.0 * math.pi * p.cutoff_hz * dt) if p.cutoff_hz > 0 else 1.0
+        self._on, self._offset, self._noisy = p.enabled, p.offset_a, p.noise_a > 0.0
+        self._range, self._res = p.range_a, p.resolution_a
         self.reset()
 
     def reset(self) -> None:
@@ -43,11 +45,11 @@ class CurrentSensor:
 
     def measure(self, current: float) -> float:
         """One sample of the sensor for the true current [A]."""
-        p = self.p
-        if not p.enabled:
+        if not self._on:
             return current
-        x = current + p.offset_a + (self._next_noise() if p.noise_a > 0.0 else 0.0)
+        x = current + self._offset + (self._next_noise() if self._noisy else 0.0)
         self._y += self._alpha * (x - self._y)
-        y = max(-p.range_a, min(p.range_a, self._y))
-        res = p.resolution_a
+        y, lim = self._y, self._range
+        y = lim if y > lim else (-lim if y < -lim else y)
+        res = self._res
         return res * round(y / res) if res > 0.0 else y

@@ -23,12 +23,15 @@ class SingleTrackVehicle:
 
     __slots__ = (
         "p", "speed", "vy", "r", "alpha_f", "alpha_r", "force_f", "force_r",
-        "lateral_accel", "trail", "_mu_fz_f", "_mu_fz_r", "_wheelbase",
+        "lateral_accel", "trail", "_mu_fz_f", "_mu_fz_r", "_wheelbase", "_c",
     )
 
     def __init__(self, p: VehicleParams) -> None:
         self.p = p
         self.speed = p.speed
+        # constants of the step, looked up once
+        self._c = (p.cg_to_front, p.cg_to_rear, p.relaxation_length, p.cornering_front, p.cornering_rear,
+                   p.mass, p.yaw_inertia, p.pneumatic_trail, p.caster_trail)
         self._wheelbase = p.cg_to_front + p.cg_to_rear
         self._mu_fz_f = p.friction_mu * p.mass * G * p.cg_to_rear / self._wheelbase
         self._mu_fz_r = p.friction_mu * p.mass * G * p.cg_to_front / self._wheelbase
@@ -42,16 +45,16 @@ class SingleTrackVehicle:
 
     def step(self, delta: float, dt: float) -> float:
         """Advance dt with roadwheel steer angle delta [rad]; the aligning moment at the kingpins [N m]."""
-        p, v = self.p, self.speed
-        a, b, sigma = p.cg_to_front, p.cg_to_rear, p.relaxation_length
+        a, b, sigma, c_f, c_r, mass, yaw_inertia, t0, tc = self._c
+        v, vy, r = self.speed, self.vy, self.r
         k = dt / sigma
-        self.alpha_f = (self.alpha_f + k * (v * delta - self.vy - a * self.r)) / (1.0 + k * v)
-        self.alpha_r = (self.alpha_r + k * (-self.vy + b * self.r)) / (1.0 + k * v)
-        ff, trail_factor = brush_force_and_trail(self.alpha_f, p.cornering_front, self._mu_fz_f)
-        fr, _ = brush_force_and_trail(self.alpha_r, p.cornering_rear, self._mu_fz_r)
-        self.vy += dt * ((ff + fr) / p.mass - v * self.r)
-        self.r += dt * (a * ff - b * fr) / p.yaw_inertia
+        alpha_f = self.alpha_f = (self.alpha_f + k * (v * delta - vy - a * r)) / (1.0 + k * v)
+        alpha_r = self.alpha_r = (self.alpha_r + k * (-vy + b * r)) / (1.0 + k * v)
+        ff, trail_factor = brush_force_and_trail(alpha_f, c_f, self._mu_fz_f)
+        fr, _ = brush_force_and_trail(alpha_r, c_r, self._mu_fz_r)
+        self.vy = vy + dt * ((ff + fr) / mass - v * r)
+        self.r = r + dt * (a * ff - b * fr) / yaw_inertia
         self.force_f, self.force_r = ff, fr
-        self.lateral_accel = (ff + fr) / p.mass
-        self.trail = p.pneumatic_trail * trail_factor + p.caster_trail
-        return self.trail * ff
+        self.lateral_accel = (ff + fr) / mass
+        trail = self.trail = t0 * trail_factor + tc
+        return trail * ff
