@@ -33,8 +33,10 @@ class Sine(_Motion):
     frequency: float
 
     def __post_init__(self) -> None:
-        if not (self.frequency > 0 and math.isfinite(self.amplitude)):
-            raise ParameterError(f"a sine motion needs a frequency > 0 Hz, got {self.frequency}")
+        if not (math.isfinite(self.frequency) and self.frequency > 0 and math.isfinite(self.amplitude)):
+            raise ParameterError(
+                f"a sine motion needs a finite amplitude and a frequency > 0 Hz, got {self.amplitude}, {self.frequency}"
+            )
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         w = 2.0 * math.pi * self.frequency
@@ -52,7 +54,7 @@ class Triangle(_Motion):
     rate: float
 
     def __post_init__(self) -> None:
-        if not (self.amplitude > 0 and self.rate > 0):
+        if not (0 < self.amplitude < math.inf and 0 < self.rate < math.inf):
             raise ParameterError("a triangle motion needs an amplitude > 0 and a rate > 0")
 
     @property
@@ -77,6 +79,10 @@ class RampHold(_Motion):
 
     target: float
     rate: float
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.target) and math.isfinite(self.rate) and self.rate > 0):
+            raise ParameterError("a ramp-and-hold motion needs a finite target and a rate > 0")
 
     def sample(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         t = np.asarray(t, dtype=float)

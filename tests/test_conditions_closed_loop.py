@@ -11,7 +11,7 @@ from conditions.errors import ParameterError
 from conditions.handwheel import HandwheelParams
 from conditions.laws import LawInput, make_law
 from conditions.metrics import hysteresis_half_width, rectangularity
-from conditions.motions import Sine, Triangle
+from conditions.motions import RampHold, Sine, Triangle
 from conditions.params import PlantParams, VehicleParams
 
 NO_CONTACT = PlantParams(vehicle=VehicleParams(tyre_contact=False))
@@ -112,3 +112,17 @@ def test_bad_simulation_requests_are_refused():
         simulate(law, PlantParams(), duration=1.0, motion=Sine(1, 1), hand=lambda t, a, b: 0.0)
     with pytest.raises(ParameterError, match="duration"):
         simulate(law, PlantParams(), duration=0.0)
+
+
+def test_motions_are_what_they_say():
+    tri = Triangle(1.0, 2.0)
+    t = np.linspace(0.0, 2 * tri.period, 4001)
+    theta, omega = tri.sample(t)
+    assert theta.max() == pytest.approx(1.0, abs=1e-3) and theta.min() == pytest.approx(-1.0, abs=1e-3)
+    assert set(np.abs(omega)) == {2.0} and tri(0.0) == (0.0, 2.0)
+    assert np.allclose(np.diff(theta)[np.abs(np.diff(omega)) == 0], omega[1:][np.diff(omega) == 0] * (t[1] - t[0]))
+    ramp = RampHold(0.5, 0.25)
+    assert ramp(1.0) == (0.25, 0.25) and ramp(3.0) == (0.5, 0.0)
+    for bad in (lambda: Sine(1.0, 0.0), lambda: Triangle(0.0, 1.0), lambda: RampHold(1.0, 0.0)):
+        with pytest.raises(ParameterError):
+            bad()
