@@ -22,6 +22,7 @@ import hashlib
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -34,9 +35,8 @@ class HandMode(enum.Enum):
     OFF = "off"  # hands off the wheel
 
 
-@dataclass(frozen=True, slots=True)
-class HandPlan:
-    """One moment of a trial plan as the participant intends it."""
+class HandPlan(NamedTuple):
+    """One moment of a trial plan as the participant intends it (a tuple: cheap to make every tick)."""
 
     mode: HandMode
     target: float = 0.0  # intended handwheel angle [rad]
@@ -112,17 +112,17 @@ class HandModel:
             self._t0 = t
         elapsed = t - self._t0
         p = self.params
-        intent = self.plan(max(elapsed - p.reaction_delay_s, 0.0))
-        if intent.predictable:  # pursuit of a periodic target: the delay is anticipated away
-            intent = self.plan(elapsed)
-        if intent.mode is HandMode.OFF:
+        mode, target, predictable = self.plan(max(elapsed - p.reaction_delay_s, 0.0))
+        if predictable:  # pursuit of a periodic target: the delay is anticipated away
+            mode, target, predictable = self.plan(elapsed)
+        if mode is HandMode.OFF:
             return 0.0
         i = min(int(round(elapsed / self.dt)), len(self._tremor) - 1)
-        if intent.mode is HandMode.PUSH:
+        if mode is HandMode.PUSH:
             stiffness, cap = p.push_stiffness, p.push_torque
         else:
             stiffness, cap = p.arm_stiffness, p.max_torque
-        pull = stiffness * (intent.target - theta) - p.arm_damping * omega
+        pull = stiffness * (target - theta) - p.arm_damping * omega
         return max(-cap, min(cap, pull)) + self._tremor[i]
 
 

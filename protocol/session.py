@@ -263,6 +263,8 @@ class SessionRunner:
         if status in ("completed", "aborted"):
             from study.store import create_session
 
+            if derived_files_stale(self.paths):  # it ended just before its tables were written: finish them
+                settle(self.study, self.paths, status)
             create_session(self.study, self.paths.subject, self.paths.session)  # refuses in one sentence
         self.driver = self._open_driver()
         self.simulated = bool(self.driver.simulated or self.simulated_participant)
@@ -491,6 +493,7 @@ class SessionRunner:
                   telemetry=str(rel.relative_to(self.paths.dir)), n_samples=stats["n_samples"],
                   overruns=stats["overruns"], lateness_p99_us=stats["lateness_p99_us"], summary=summary)
         console.end_trial(journal_status, reason)
+        self._tables()
         return status, reason, summary
 
     def _operator_action(self, key: str, trial: Trial) -> tuple[str, str]:
@@ -554,30 +557,53 @@ class SessionRunner:
         except PromptClosed as exc:
             raise StudyError(f"{exc}; the answers so far are kept and `study run` with the same subject "
                              "resumes at the missing ratings") from None
+        self._tables()
         self.console.say(f"[{code}] rated: " + ", ".join(f"{f.id}={given[f.id]}" for f in setup.factors))
 
     def _quiet(self, text: str) -> None:
         """The simulated rater's prompt text is not echoed."""
 
     def _finish(self, plan: Plan, status: str, reason: str = "") -> None:
+        """Close the ledger slot first, then journal the end: a crash in between only leaves a resumable session."""
         from protocol import schedule
-        from protocol.recorder import write_tables
-        from study.journal import read_journal
-        from study.store import read_json, update_participants, write_session_info
 
         if status == "completed":
-            self.data("session_completed")
             schedule.confirm(self.study, self.paths.subject, self.paths.session)
+            self.data("session_completed")
         else:
-            self.data("session_aborted", reason=reason)
             schedule.release(self.study, self.paths.subject, self.paths.session)
-        write_tables(self.paths, read_journal(self.paths.journal).events)
-        info = read_json(self.paths.session_json)
-        info["status"] = status
-        write_session_info(self.paths, info)
-        update_participants(self.study)
+            self.data("session_aborted", reason=reason)
+        settle(self.study, self.paths, status)
         self.console.say(f"{self.paths.subject} {self.paths.session}: session {status}"
                          + (f" ({reason})" if reason else "") + f"; data in {self.paths.dir}")
+
+    def _tables(self) -> None:
+        """Re-derive trials.tsv and ratings.tsv from the journal (after each trial and each rating prompt)."""
+        from protocol.recorder import write_tables
+        from study.journal import read_journal
+
+        write_tables(self.paths, read_journal(self.paths.journal).events)
+
+
+def settle(study, paths, status: str) -> None:
+    """The files derived from a finished session's journal: tables, session.json status, participants.tsv."""
+    from protocol.recorder import write_tables
+    from study.journal import read_journal
+    from study.store import read_json, update_participants, write_session_info
+
+    write_tables(paths, read_journal(paths.journal).events)
+    if paths.session_json.exists():
+        info = read_json(paths.session_json)
+        if info.get("status") != status:
+            info["status"] = status
+            write_session_info(paths, info)
+    update_participants(study)
+
+
+def derived_files_stale(paths) -> bool:
+    """True when the journal has changed since the tables were last derived from it."""
+    journal = paths.journal.stat().st_mtime_ns
+    return any(not f.exists() or f.stat().st_mtime_ns < journal for f in (paths.trials_tsv, paths.ratings_tsv))
 
 
 def progress(events: list[dict]) -> dict:

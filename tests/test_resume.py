@@ -6,7 +6,7 @@ trial_ended names a whole telemetry file, attempts are numbered without reuse.
 
 from __future__ import annotations
 
-import os
+import json
 import signal
 import subprocess
 import sys
@@ -122,6 +122,32 @@ def test_crash_after_any_event_then_resume(tmp_path, monkeypatch, k):
     for cond, trial in interrupted:  # the trial cut short runs again as the next attempt
         attempts = [e["attempt"] for e in evs if e["event"] == "trial_started" and (e["condition"], e["trial_id"]) == (cond, trial)]
         assert attempts == [1, 2]
+
+
+def test_a_crash_right_after_the_last_event_leaves_a_complete_session(tmp_path, monkeypatch):
+    from study.errors import StudyError
+    from study.store import StudyPaths
+
+    study, config = tmp_path / "study", write_config(tmp_path)
+    real_append = Journal.append
+
+    def crash_after_completed(self, event):
+        record = real_append(self, event)
+        if event.get("event") == "session_completed":
+            raise Crash("power cut before the tables were written")
+        return record
+
+    monkeypatch.setattr(Journal, "append", crash_after_completed)
+    with pytest.raises(Crash):
+        run(study, config)
+    monkeypatch.setattr(Journal, "append", real_append)
+    paths = StudyPaths(study).session("sub-01", 1)
+    with pytest.raises(StudyError, match="already completed"):
+        run(study, config)
+    check_exactly_once(study, n_trials=N_TRIALS)  # the refusal first finished the derived tables
+    ledger = [json.loads(x) for x in (study / "counterbalance_ledger.jsonl").read_text().splitlines()]
+    assert ledger[-1]["event"] == "confirmed"
+    assert json.loads(paths.session_json.read_text())["status"] == "completed"
 
 
 def test_a_changed_configuration_refuses_the_resume(tmp_path, monkeypatch, capsys):

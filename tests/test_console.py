@@ -1,0 +1,81 @@
+"""The operator console: plain line mode for scripts, the live display and its single keys on a terminal."""
+
+from __future__ import annotations
+
+import io
+import math
+import os
+import time
+
+from protocol.console import Console, LiveConsole, open_console
+
+
+def test_plain_mode_reads_answers_and_reports_end_of_input():
+    console = Console(io.StringIO(), io.StringIO("7\n  yes \n"))
+    assert console.ask("rating: ") == "7"
+    assert console.confirm("Start?") is True
+    assert console.ask("more: ") is None
+    assert console.confirm("Start?") is False  # end of input is never a yes
+    assert "rating: 7" in console.out.getvalue()  # scripted answers are echoed into the transcript
+
+
+def test_plain_mode_prints_trials_and_keeps_recent_messages():
+    console = Console(io.StringIO(), io.StringIO())
+    console.begin_trial("B", "sweep-1hz", 3, 10, "Follow the target.", 3.0)
+    console.update(1.0, math.radians(12.5), 0.8, math.nan, "follow")
+    console.end_trial("completed")
+    text = console.out.getvalue()
+    assert "[B] trial 3/10 sweep-1hz (3.0 s): Follow the target." in text and "completed" in text
+    assert console.status.theta_deg == 12.5 and math.isnan(console.status.target_deg)
+
+
+def test_keys_map_to_actions_and_unknown_keys_are_ignored():
+    console = Console(io.StringIO(), io.StringIO())
+    for key in "xepsa":
+        console.press(key)
+    assert [console.poll_key() for _ in range(5)] == ["estop", "pause", "skip", "abort", None]
+
+
+def test_open_console_without_a_terminal_is_plain():
+    assert type(open_console(io.StringIO(), io.StringIO())) is Console
+
+
+def test_the_live_display_shows_what_the_operator_needs():
+    from rich.console import Console as RichConsole
+
+    master, slave = os.openpty()
+    inp = os.fdopen(slave, "r")
+    try:
+        live = LiveConsole(io.StringIO(), inp)
+        s = live.status
+        s.subject, s.session = "sub-04", "ses-01"
+        live.begin_trial("C", "return-left-30", 2, 12, "Turn left and hold.", 4.0)
+        live.update(1.5, math.radians(-20.0), -1.25, math.radians(30.0), "hold")
+        record = RichConsole(record=True, width=100, file=io.StringIO())
+        record.print(live.render())
+        text = record.export_text()
+        for expected in ("sub-04", "ses-01", "C", "2/12", "return-left-30", "Turn left and hold.", "hold",
+                         "-20.0 deg", "+30.0 deg", "-1.25 N*m", "1.5 / 4.0 s", "e-stop"):
+            assert expected in text
+    finally:
+        inp.close()
+        os.close(master)
+
+
+def test_live_keys_are_read_from_the_terminal_one_at_a_time():
+    master, slave = os.openpty()
+    inp = os.fdopen(slave, "r")
+    try:
+        with LiveConsole(io.StringIO(), inp) as live:
+            os.write(master, b"p")
+            deadline = time.monotonic() + 5
+            key = None
+            while key is None and time.monotonic() < deadline:
+                key = live.poll_key()
+                time.sleep(0.01)
+            assert key == "pause"
+            os.write(master, b"sub-03 felt fine\n")
+            assert live.ask("reason: ") == "sub-03 felt fine"
+    finally:
+        inp.close()
+        os.close(master)

@@ -1,0 +1,49 @@
+"""`study demo` end to end: simulated sessions for every subject, then the analysis report."""
+
+from __future__ import annotations
+
+import json
+import tomllib
+
+import pytest
+
+from study.cli import main
+from study.commands.demo import DEMO_TRIALS, demo_mapping, toml_dumps
+from study.config import config_from_mapping
+from study.store import read_ratings
+
+
+def test_demo_runs_the_study_and_the_analysis(tmp_path, capsys):
+    out = tmp_path / "demo"
+    assert main(["demo", "--out", str(out), "--subjects", "2", "--seed", "7", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["sessions"] == {"sub-01": 0, "sub-02": 0}
+    assert (out / "derivatives" / "analysis" / "report.html").exists()
+    ratings = read_ratings(out)
+    assert len(ratings) == 2 * 3 * 4 and ratings["rating"].between(1, 10).all()
+    assert set(ratings["simulated"].astype(str).str.lower()) == {"true"}
+    orders = {tuple(json.loads((out / s / "ses-01" / f"{s}_ses-01_session.json").read_text())["order"])
+              for s in ("sub-01", "sub-02")}
+    assert len(orders) == 2  # the counterbalancing gave the two subjects different orders
+    # a second run finds every session completed and only re-analyses
+    assert main(["demo", "--out", str(out), "--subjects", "2", "--seed", "7"]) == 0
+    assert len(read_ratings(out)) == 24
+    # the same folder with another seed is refused rather than mixed
+    assert main(["demo", "--out", str(out), "--subjects", "2", "--seed", "8"]) == 2
+    assert "another configuration" in capsys.readouterr().err
+
+
+def test_the_demo_profile_is_a_valid_configuration_with_every_trial_type():
+    mapping = demo_mapping(5)
+    assert tomllib.loads(toml_dumps(mapping)) == mapping
+    config = config_from_mapping(mapping)
+    assert config.study.seed == 5 and config.trials.sweep.frequencies_hz == tuple(DEMO_TRIALS["sweep"]["frequencies_hz"])
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--subjects", "0"], "--subjects must be between 1 and 999"),
+    (["--seed", "-1"], "--seed must be a whole number"),
+])  # fmt: skip
+def test_bad_demo_arguments(tmp_path, capsys, argv, message):
+    assert main(["demo", "--out", str(tmp_path / "d"), *argv]) == 2
+    assert message in capsys.readouterr().err
