@@ -145,6 +145,29 @@ def _metric_summary(metrics: Any, conditions: list[str]):
     return per_condition.reset_index()
 
 
+def _telemetry_outputs(study: Any, ratings: Any, conds: list[str], out: Path, problems: list[str]):
+    """metrics.tsv and the correlations written; the metric summary, correlations and figures returned."""
+    from analysis import charts
+    from analysis.metrics import metric_rating_correlations, metrics_table
+
+    traces = _Traces(study.lock_angle)
+    metrics = metrics_table(study, on_trial=traces, problems=problems)
+    _write_tsv(out / "metrics.tsv", metrics)
+    correlations = metric_rating_correlations(metrics, ratings)
+    _write_tsv(out / "metric_rating_correlations.tsv", correlations)
+    figures = []
+    if traces.sweeps:
+        figures.append(("Torque-angle loops of the frequency sweeps, per frequency and condition.",
+                        "torque_angle_loops.png", charts.loops_chart(traces.sweeps, conds)))
+    if traces.returns:
+        figures.append(("Return trajectories after release (angle over release angle), per condition.",
+                        "return_trajectories.png", charts.return_chart(traces.returns, conds)))
+    if traces.walls:
+        figures.append(("Wall contact in the lock trials: torque out of the wall against the angle past "
+                        "the lock (dashed).", "wall_contact.png", charts.wall_chart(traces.walls, conds)))
+    return _metric_summary(metrics, conds), correlations, figures
+
+
 def _write_tsv(path: Path, df: Any) -> None:
     from study.store import NA, atomic_write_text
 
@@ -157,6 +180,7 @@ def _analyse(ratings: Any, out: Path, *, scale, conditions, factors, method: str
 
     from analysis import charts
     from analysis.report import ReportContent, build_report
+    from analysis.tidy import table_scale
     from study import __version__
     from study.store import atomic_write_bytes, atomic_write_text, ensure_dir
 
@@ -176,7 +200,7 @@ def _analyse(ratings: Any, out: Path, *, scale, conditions, factors, method: str
         files.append(name)
 
     conds, facts = list(check.conditions), list(check.factors)
-    scale_used = scale or _observed_scale(check.data)
+    scale_used = scale or table_scale(check.data)
     names = study.labels if study is not None else None
     fig = charts.evaluation_chart(check.data, conds, facts, scale_used, names)
     svg = charts.render(fig, "svg").decode("utf-8")
@@ -186,25 +210,9 @@ def _analyse(ratings: Any, out: Path, *, scale, conditions, factors, method: str
                 "paired_ratings.png", charts.paired_chart(check.data, conds, facts, scale_used, names))]
     metrics_summary = correlations = None
     if study is not None:
-        from analysis.metrics import metric_rating_correlations, metrics_table
-
-        traces = _Traces(study.lock_angle)
-        metrics = metrics_table(study, on_trial=traces, problems=read_problems)
-        _write_tsv(out / "metrics.tsv", metrics)
-        files.append("metrics.tsv")
-        correlations = metric_rating_correlations(metrics, check.data)
-        _write_tsv(out / "metric_rating_correlations.tsv", correlations)
-        files.append("metric_rating_correlations.tsv")
-        metrics_summary = _metric_summary(metrics, conds)
-        if traces.sweeps:
-            figures.append(("Torque-angle loops of the frequency sweeps, per frequency and condition.",
-                            "torque_angle_loops.png", charts.loops_chart(traces.sweeps, conds)))
-        if traces.returns:
-            figures.append(("Return trajectories after release (angle over release angle), per condition.",
-                            "return_trajectories.png", charts.return_chart(traces.returns, conds)))
-        if traces.walls:
-            figures.append(("Wall contact in the lock trials: torque out of the wall against the angle past "
-                            "the lock (dashed).", "wall_contact.png", charts.wall_chart(traces.walls, conds)))
+        metrics_summary, correlations, more = _telemetry_outputs(study, check.data, conds, out, read_problems)
+        figures += more
+        files += ["metrics.tsv", "metric_rating_correlations.tsv"]
     rendered = []
     for caption, name, f in figures:
         png = charts.render(f, "png")
@@ -227,14 +235,6 @@ def _analyse(ratings: Any, out: Path, *, scale, conditions, factors, method: str
     atomic_write_text(out / "report.html", build_report(content))
     _echo_findings(summary, echo)
     return AnalysisResult(out, sorted(files), summary, simulated)
-
-
-def _observed_scale(data: Any) -> tuple[float, float] | None:
-    if {"scale_min", "scale_max"} <= set(data.columns):
-        lo, hi = data["scale_min"].dropna().unique(), data["scale_max"].dropna().unique()
-        if len(lo) == 1 and len(hi) == 1 and float(lo[0]) < float(hi[0]):
-            return float(lo[0]), float(hi[0])
-    return None
 
 
 def _echo_findings(summary: dict, echo: Callable[[str], None]) -> None:

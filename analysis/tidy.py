@@ -125,6 +125,16 @@ def config_scale(config: dict) -> tuple[float, float] | None:
     return None
 
 
+def table_scale(ratings) -> tuple[float, float] | None:
+    """The scale stated in a ratings table's scale_min/scale_max columns, when they hold one value each."""
+    if not {"scale_min", "scale_max"} <= set(ratings.columns):
+        return None
+    lo, hi = ratings["scale_min"].dropna().unique(), ratings["scale_max"].dropna().unique()
+    if len(lo) == 1 and len(hi) == 1 and float(lo[0]) < float(hi[0]):
+        return float(lo[0]), float(hi[0])
+    return None
+
+
 def config_lock_angle(config: dict) -> float | None:
     """The lock angle each side in rad, from the [lock] table (`lock_angle_deg` or `lock_angle` in rad)."""
     import math
@@ -214,10 +224,7 @@ def load_study(study_dir: Path) -> StudyData:
     if missing:
         raise StudyError(f"the ratings tables of {study_dir} lack the column(s) {', '.join(missing)}")
     trials_df = pd.concat(trials, ignore_index=True) if trials else pd.DataFrame()
-    if scale is None and {"scale_min", "scale_max"} <= set(ratings_df.columns) and len(ratings_df):
-        lo, hi = ratings_df["scale_min"].dropna().unique(), ratings_df["scale_max"].dropna().unique()
-        if len(lo) == 1 and len(hi) == 1:
-            scale = (float(lo[0]), float(hi[0]))
+    scale = scale or table_scale(ratings_df)
     found_c = list(dict.fromkeys(ratings_df["condition"].dropna().astype(str)))
     if "condition" in trials_df:
         found_c += [c for c in dict.fromkeys(trials_df["condition"].dropna().astype(str)) if c not in found_c]
