@@ -14,7 +14,7 @@ finite = st.floats(-4.0, 4.0, allow_nan=False)
 WALLS = WallParams()
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(law_id=st.sampled_from(sorted(LAWS)), theta=finite, omega=st.floats(-20, 20), current=st.floats(-30, 30),
        speed=st.floats(0.0, 60.0))
 def test_laws_are_odd(law_id, theta, omega, current, speed):
@@ -100,7 +100,7 @@ def test_to_mapping_round_trips():
 
 # ---- walls -------------------------------------------------------------------------------------
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(theta=st.floats(-2 * math.pi / 3, 2 * math.pi / 3), omega=st.floats(-50, 50))
 def test_walls_are_zero_inside_the_range(theta, omega):
     assert wall_torque(theta, omega, WALLS) == 0.0
