@@ -410,8 +410,11 @@ class SessionRunner:
         failures = 0
         while True:
             attempt = attempts.get(key, 0) + 1
-            attempts[key] = attempt
             status, reason, summary = self._run_trial(plan, condition, code, block, trial, attempt, index, total)
+            if status == "declined":  # the operator did not start it: no attempt was made
+                self._paused()
+                continue
+            attempts[key] = attempt
             if status in DONE:
                 return status, summary
             if status == "failed":
@@ -436,7 +439,7 @@ class SessionRunner:
         if not driver.simulated:
             console.begin_trial(code, trial.trial_id, index, total, trial.instruction, trial.duration_s)
             if not console.confirm("Ready? The subject has centred the wheel. Start the trial"):
-                return "paused", "the operator did not start the trial", {}
+                return "declined", "the operator did not start the trial", {}
         self.data("trial_started", condition=condition, code=code, block=block, trial_id=trial.trial_id,
                   trial_type=trial.trial_type, target=trial.target, attempt=attempt, seed=seed,
                   duration_s=trial.duration_s)
@@ -476,7 +479,7 @@ class SessionRunner:
         if action:
             status, reason = self._operator_action(action[0], trial)
         elif supervisor.latched is not None:
-            status, reason = "failed", f"{supervisor.latched.kind}: {supervisor.latched.detail}"
+            status, reason = "failed", f"{getattr(supervisor.latched.kind, 'value', supervisor.latched.kind)}: {supervisor.latched.detail}"
         elif telemetry.ended_early:
             status, reason = "failed", "the trial ended early"
         rel = self.paths.telemetry_file(condition, trial.trial_id, attempt)

@@ -190,3 +190,52 @@ def test_input_ending_at_the_ratings_keeps_answers_and_resumes(tmp_path, monkeyp
     first = events(tmp_path / "study", "sub-08")[0]["order"][0]
     mine = ratings[ratings["condition"] == first].set_index("factor")["rating"].to_dict()
     assert mine == {"realism": 6, "returnability": 7, "stability": 5, "hard_contact": 5}
+
+
+def test_on_a_real_wheel_the_operator_starts_each_trial_and_re_arms_after_a_fault(tmp_path):
+    from protocol.handwheel import registry
+    from protocol.handwheel.sim import SimulatedHandwheel
+    from test_session_support import MINI_TRIALS
+
+    class BenchWheel(SimulatedHandwheel):
+        """A wheel the runner must treat as real (no simulated hand), stepped in lockstep for the test."""
+
+        simulated = False
+
+    registry.DRIVERS["test-bench"] = lambda options: BenchWheel(options.get("params"), options.get("dt", 0.001))
+    ratings = ["5", "5", "5", "5", ""]
+    answers = ["y", "y", "r", "y", "y", *ratings, "y", "y", "y", *ratings, "y", "y", "y", *ratings]
+    console = ScriptedConsole(answers=answers, keys={(2, 40): "estop"})
+    try:
+        code, _ = run(tmp_path / "study", write_config(tmp_path, MINI_TRIALS), console=console,
+                      handwheel="test-bench", participant="human")
+    finally:
+        del registry.DRIVERS["test-bench"]
+    assert code == 0, console.transcript
+    assert console.transcript.count("Start the trial") == 10
+    assert "Type 'r' to re-arm" in console.transcript
+    evs = events(tmp_path / "study")
+    assert evs[0]["simulated_handwheel"] is False and evs[0]["simulated"] is False
+    ended = [(e["trial_id"], e["attempt"], e["status"]) for e in evs if e["event"] == "trial_ended"][:3]
+    assert [x[1:] for x in ended] == [(1, "completed"), (1, "failed"), (2, "completed")]
+    assert any(e["event"] == "resume" and "re-armed" in e["reason"] for e in evs)
+
+
+def test_declining_to_start_a_trial_on_a_real_wheel_pauses_and_can_abort(tmp_path):
+    from protocol.handwheel import registry
+    from protocol.handwheel.sim import SimulatedHandwheel
+    from test_session_support import MINI_TRIALS
+
+    class BenchWheel(SimulatedHandwheel):
+        simulated = False
+
+    registry.DRIVERS["test-bench"] = lambda options: BenchWheel(options.get("params"), options.get("dt", 0.001))
+    console = ScriptedConsole(answers=["n", "a"])
+    try:
+        code, _ = run(tmp_path / "study", write_config(tmp_path, MINI_TRIALS), console=console,
+                      handwheel="test-bench", participant="human")
+    finally:
+        del registry.DRIVERS["test-bench"]
+    assert code == 1
+    kinds = [e["event"] for e in events(tmp_path / "study")]
+    assert "trial_started" not in kinds and kinds[-2:] == ["pause", "session_aborted"]
