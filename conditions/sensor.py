@@ -35,19 +35,18 @@ class CurrentSensor:
         self._noise: list[float] = []
         self._k = 0
 
-    def _next_noise(self) -> float:
-        if self._k >= len(self._noise):
-            self._noise = (self.p.noise_a * self._rng.standard_normal(_BLOCK)).tolist()
-            self._k = 0
-        n = self._noise[self._k]
-        self._k += 1
-        return n
-
     def measure(self, current: float) -> float:
         """One sample of the sensor for the true current [A]."""
         if not self._on:
             return current
-        x = current + self._offset + (self._next_noise() if self._noisy else 0.0)
+        x = current + self._offset
+        if self._noisy:
+            k = self._k
+            if k >= len(self._noise):
+                self._noise = (self.p.noise_a * self._rng.standard_normal(_BLOCK)).tolist()
+                k = 0
+            x += self._noise[k]
+            self._k = k + 1
         self._y += self._alpha * (x - self._y)
         y, lim = self._y, self._range
         y = lim if y > lim else (-lim if y < -lim else y)
