@@ -171,3 +171,17 @@ def test_a_missing_telemetry_file_is_a_problem_and_the_rest_is_analysed(tmp_path
     assert any("lock-left" in line for line in printed if line.startswith("problem:"))
     metrics = (result.out / "metrics.tsv").read_text().splitlines()
     assert len(metrics) - 1 == 3 * 3 * 5 - 1
+
+
+def test_a_factor_without_enough_subjects_gets_a_note_instead_of_tables(tmp_path):
+    table = tmp_path / "ratings.tsv"
+    rows = [r for r in _ratings_rows() if r[0] in ("sub-01", "sub-02")]
+    rows = [r for r in rows if not (r[0] == "sub-02" and r[3] == "stability" and r[2] == "spring")]
+    table.write_text("participant_id\tsession\tcondition\tfactor\trating\n" + "".join("\t".join(r) + "\n" for r in rows))
+    result = analyze_ratings(table, tmp_path / "out", echo=lambda line: None)
+    stability = result.summary["by_factor"]["stability"]
+    assert stability["friedman"] is None and stability["notes"]
+    html = (result.out / "report.html").read_text()
+    part = html[html.index("<h3>stability</h3>"):]
+    assert stability["notes"][0].split(";")[0] in part.replace("&#x27;", "'")
+    assert "Friedman test (tie-corrected)" not in part
