@@ -72,7 +72,11 @@ def simulate(
     theta0: float = 0.0,
     omega0: float = 0.0,
 ) -> SimResult:
-    """Run the closed loop for `duration` seconds, driven by `motion` or by `hand` (None: hands off)."""
+    """Run the closed loop for `duration` seconds, driven by `motion` or by `hand` (None: hands off).
+
+    `theta0`/`omega0` start a wheel that is not driven by a motion (a motion starts at motion(0)).
+    The roadwheel and vehicle start straight ahead and at rest.
+    """
     if motion is not None and hand is not None:
         raise ParameterError("give a prescribed motion or a hand torque, not both")
     if not duration > 0:
