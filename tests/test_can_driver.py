@@ -49,8 +49,9 @@ def test_closed_loop_over_can_reproduces_the_in_process_wheel_within_the_encoder
     sim = SimulatedHandwheel(params, DT, torque_limit_nm=15.0)
     sim.attach_hand(hand)
     sim.connect()
-    sim.step(DT)  # the CAN driver's connect() runs one period with zero torque
+    sim.step(DT)  # the CAN driver's connect() runs one period with zero torque ...
     sim.arm()
+    sim.step(DT)  # ... and so does its arm(), which waits for the device to confirm
     hw = CanHandwheel({"interface": "virtual"}, device=DeviceConfig(wheel=params))
     hw.attach_hand(hand)
     hw.connect()
@@ -115,7 +116,7 @@ def test_raw_log_written_and_readable(tmp_path, ext):
     frames = list(can.LogReader(str(path)))
     assert len(frames) == hw.raw_log.frames
     ids = [m.arbitration_id for m in frames]
-    assert ids.count(pf.STATUS_ID) == hw.statuses == 51
+    assert ids.count(pf.STATUS_ID) == hw.statuses == 52  # connect, arm, 50 ticks
     assert ids.count(pf.COMMAND_ID) >= 50
     status = next(m for m in frames if m.arbitration_id == pf.STATUS_ID)
     assert isinstance(pf.decode(status.arbitration_id, bytes(status.data)), pf.Status)
@@ -352,3 +353,39 @@ def test_argparse_helper():
     assert canbus.bus_config_from_args(p.parse_args([])) == {}
     with pytest.raises(SystemExit):
         p.parse_args(["--can-bitrate", "2000000"])
+
+
+def test_arm_confirms_so_the_first_tick_never_sees_a_stale_fault():
+    events = []
+    hw = CanHandwheel({"interface": "virtual"}, journal=events.append)
+    hw.connect()
+    hw.arm()
+    hw.faults.silence = True
+    for _ in range(10):
+        hw.command(0.5)
+        hw.step(DT)
+    assert hw.read().faults & Fault.WATCHDOG
+    hw.faults.silence = False
+    hw.arm()
+    s = hw.read()
+    assert not s.faults & (Fault.WATCHDOG | Fault.NOT_ARMED)
+    hw.device.firmware.press_estop()  # a held button: the device refuses, and says so
+    hw.arm()
+    assert hw.read().faults & Fault.ESTOP
+    assert [e["event"] for e in events].count("can_arm_refused") == 1
+    hw.close()
+
+
+def test_free_running_device_arms_and_holds_torque():
+    hw = CanHandwheel({"interface": "virtual"}, lockstep=False, device=DeviceConfig(watchdog_ms=100))
+    hw.connect()
+    try:
+        hw.arm()
+        assert not hw.read().faults & Fault.NOT_ARMED
+        deadline = time.monotonic() + 2.0
+        while hw.read().current == 0.0 and time.monotonic() < deadline:
+            hw.command(1.0)
+            time.sleep(0.001)
+        assert hw.read().current == pytest.approx(DeviceConfig().current(1.0), abs=pf.CURRENT_LSB)
+    finally:
+        hw.close()

@@ -153,3 +153,10 @@ def test_counter_check_accepts_sequence_and_small_gaps():
     assert c.check(13) == "counter_jump"  # four lost: rejected ...
     assert c.check(14) == ""  # ... and resynchronised on the next in-sequence frame
     assert c.check(15) == "" and c.check(0) == ""  # wraps at 16
+
+
+def test_status_ranges_are_the_full_bit_ranges_so_firmware_saturation_is_the_range_check():
+    for name, lo, hi in pf._raw_bounds(pf.STATUS_ID):
+        sig = {s.name: s for s in pf.message(pf.STATUS_ID).signals}[name]
+        full = (-(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1) if sig.is_signed else (0, (1 << sig.length) - 1)
+        assert (lo, hi) == full

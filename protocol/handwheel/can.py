@@ -28,6 +28,7 @@ from protocol.handwheel.device import DeviceConfig, SimulatedDevice
 from study.errors import StudyError
 
 Journal = Callable[[dict], Any]
+ARM_TIMEOUT_S = 0.05  # a free-running device confirms arming within this time
 
 
 @dataclass
@@ -304,12 +305,35 @@ class CanHandwheel(Handwheel):
     # -- operator actions ------------------------------------------------------------------------
 
     def arm(self) -> None:
-        """Clear the device's latched faults, then enable its power stage (a 0 -> 1 Enable edge)."""
+        """Clear the device's latched faults, enable its power stage (a 0 -> 1 Enable edge) and wait
+        for a status that confirms it, so the first tick after arming never sees a stale fault.
+
+        Lockstep: one period (zero torque) passes. Free-running: up to `ARM_TIMEOUT_S`. A device that
+        refuses (a fault it cannot clear, e.g. a held e-stop button) is journalled; its status then
+        trips the safety supervisor.
+        """
         self._estop_request = False
         self._enable = False
-        self._send_command(0.0, enable=False, fault_reset=True)
+        for _ in range(2):  # after lost frames the first may be a rejected counter jump: the second resyncs
+            self._send_command(0.0, enable=False, fault_reset=True)
         self._enable = True
         self._send_command(0.0, enable=True)
+        if self._closed:
+            return
+        if self.lockstep:
+            self.step(self.period)
+            confirmed = self._armed_status(self.read())
+        else:
+            deadline = time.monotonic() + ARM_TIMEOUT_S
+            while not (confirmed := self._armed_status(self.read())) and time.monotonic() < deadline:
+                time.sleep(self.period)
+                self._send_command(0.0, enable=True)
+        if not confirmed:
+            state = self._state
+            self._journal({"event": "can_arm_refused", "faults": repr(state.faults) if state else None})
+
+    def _armed_status(self, state: HandwheelState | None) -> bool:
+        return state is not None and not state.faults & (pf.DEVICE_FAULTS & ~Fault.OVER_TORQUE)
 
     def disarm(self) -> None:
         self._enable = False

@@ -21,16 +21,17 @@ LOG_EXTENSIONS = ("blf", "asc", "log")
 DEFAULT_BITRATE = 1_000_000
 
 
-def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
-    """The bus options of every command that opens the CAN bus."""
+def add_bus_arguments(parser: argparse.ArgumentParser, *, log_format: bool = True) -> None:
+    """The bus options of every command that opens the CAN bus (and the raw log's format, if it logs)."""
     g = parser.add_argument_group("CAN bus (else $CAN_INTERFACE, $CAN_CHANNEL, $CAN_BITRATE, python-can config file)")
     g.add_argument("--can-interface", metavar="NAME",
                    help="python-can interface: socketcan, pcan, kvaser, vector, slcan, virtual, ...")
     g.add_argument("--can-channel", metavar="CHANNEL", help="channel, e.g. can0, PCAN_USBBUS1, 0, /dev/ttyACM0")
     g.add_argument("--can-bitrate", metavar="BIT/S", type=_bitrate, help="bitrate in bit/s (default 1000000)")
     g.add_argument("--can-config", metavar="FILE", help="a python-can configuration file (INI, [default] section)")
-    g.add_argument("--can-log-format", choices=LOG_EXTENSIONS, default="blf",
-                   help="raw frame log format: blf (Vector), asc (Vector ASCII), log (candump) (default blf)")
+    if log_format:
+        g.add_argument("--can-log-format", choices=LOG_EXTENSIONS, default="blf",
+                       help="raw frame log format: blf (Vector), asc (Vector ASCII), log (candump) (default blf)")
 
 
 def _bitrate(text: str) -> int:
@@ -51,6 +52,11 @@ def bus_config_from_args(args: argparse.Namespace) -> dict[str, Any]:
         if value is not None:
             config[key] = value
     return config
+
+
+def log_format_from_args(args: argparse.Namespace) -> str:
+    """The raw log's file extension chosen on the command line (blf unless --can-log-format says otherwise)."""
+    return getattr(args, "can_log_format", None) or "blf"
 
 
 def resolve_bus_config(options: dict[str, Any] | None = None) -> dict[str, Any]:

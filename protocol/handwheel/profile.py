@@ -159,9 +159,9 @@ REJECT_REASONS = ("wrong_length", "bad_checksum", "out_of_range", "repeated_coun
 Frame = Command | Status | HostHeartbeat | DeviceHeartbeat | Sync
 
 
-def _encode(frame_id: int, signals: dict, scaling: bool = True) -> bytes:
+def _encode(frame_id: int, signals: dict, scaling: bool = True, strict: bool = True) -> bytes:
     try:
-        data = message(frame_id).encode(dict(signals, Checksum=0), scaling=scaling, strict=True)
+        data = message(frame_id).encode(dict(signals, Checksum=0), scaling=scaling, strict=strict)
     except (cantools.database.EncodeError, KeyError, TypeError, ValueError, OverflowError) as exc:
         raise ProfileError(str(exc)) from None
     return seal(frame_id, data)
@@ -174,7 +174,7 @@ def encode_command(cmd: Command) -> bytes:
     return _encode(
         COMMAND_ID,
         {
-            "TorqueSetpoint": round(cmd.torque / TORQUE_LSB) * TORQUE_LSB,
+            "TorqueSetpoint": round(cmd.torque / TORQUE_LSB),
             "Enable": int(cmd.enable),
             "EstopRequest": int(cmd.estop),
             "FaultReset": int(cmd.fault_reset),
@@ -183,6 +183,7 @@ def encode_command(cmd: Command) -> bytes:
             "Counter": cmd.counter % COUNTER_MODULO,
             "Reserved2": 0,
         },
+        scaling=False,
     )
 
 
@@ -202,7 +203,8 @@ def status_raw(motor_counts: int, velocity: float, current: float, faults: Fault
 
 
 def encode_status_raw(raw: dict) -> bytes:
-    return _encode(STATUS_ID, raw, scaling=False)
+    """The DeviceStatus payload from `status_raw` signals (already saturated to their full DBC ranges)."""
+    return _encode(STATUS_ID, raw, scaling=False, strict=False)
 
 
 def encode_status(status: Status) -> bytes:
@@ -244,20 +246,29 @@ def encode_sync(counter: int) -> bytes:
     return bytes((counter & 0xFF,))
 
 
-def _in_range(msg: cantools.database.can.Message, raw: dict) -> str:
-    """'' when every raw signal lies in its DBC range, else the first offender."""
-    for sig in msg.signals:
-        value = raw[sig.name]
+@functools.cache
+def _raw_bounds(frame_id: int) -> tuple[tuple[str, int, int], ...]:
+    """Each signal's accepted raw range (from the DBC's physical range; reserved bits: 0..0)."""
+    bounds = []
+    for sig in message(frame_id).signals:
+        lo, hi = (-(1 << (sig.length - 1)), (1 << (sig.length - 1)) - 1) if sig.is_signed else (0, (1 << sig.length) - 1)
         if sig.name.startswith("Reserved"):  # DBC [0|0] means "no range": reserved bits must be zero
-            if value:
-                return f"{sig.name}={value} (reserved bits must be 0)"
-            continue
-        physical = value * sig.scale + sig.offset
-        tolerance = abs(sig.scale) * 1e-6
-        if sig.minimum is not None and physical < sig.minimum - tolerance:
-            return f"{sig.name}={physical:g} below {sig.minimum:g}"
-        if sig.maximum is not None and physical > sig.maximum + tolerance:
-            return f"{sig.name}={physical:g} above {sig.maximum:g}"
+            lo = hi = 0
+        else:
+            if sig.minimum is not None:
+                lo = max(lo, math.ceil((sig.minimum - sig.offset) / sig.scale - 1e-6))
+            if sig.maximum is not None:
+                hi = min(hi, math.floor((sig.maximum - sig.offset) / sig.scale + 1e-6))
+        bounds.append((sig.name, lo, hi))
+    return tuple(bounds)
+
+
+def _in_range(frame_id: int, raw: dict) -> str:
+    """'' when every raw signal lies in its DBC range, else the first offender."""
+    for name, lo, hi in _raw_bounds(frame_id):
+        value = raw[name]
+        if not lo <= value <= hi:
+            return f"{name} raw value {value} outside {lo}..{hi}"
     return ""
 
 
@@ -273,7 +284,7 @@ def decode(frame_id: int, data: bytes) -> Frame | Rejected | None:
     if frame_id != SYNC_ID and data[-1] != checksum(frame_id, data[:-1]):
         return Rejected(frame_id, "bad_checksum")
     raw = msg.decode(data, decode_choices=False, scaling=False)
-    problem = _in_range(msg, raw)
+    problem = _in_range(frame_id, raw)
     if problem:
         return Rejected(frame_id, "out_of_range", problem)
     if frame_id == COMMAND_ID:

@@ -15,20 +15,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                            description="Connect with zero torque and the power stage off; report the status.")
     check.add_argument("--duration", type=float, default=0.5, metavar="S", help="seconds of status to read (default 0.5)")
     check.add_argument("--json", action="store_true", help="print the report as one JSON object")
-    add_bus_arguments(check)
+    add_bus_arguments(check, log_format=False)
     test = sub.add_parser("selftest", help="run the fault drills and report reaction times and pass/fail",
                           description="Run the fault drills; on a real interface only those safe with nobody at "
                                       "the wheel and zero torque.")
     test.add_argument("--json", action="store_true", help="print a JSON list of {name, passed, reaction_ms, ...}")
     test.add_argument("--only", action="append", metavar="DRILL", help="run only this drill (repeatable)")
-    add_bus_arguments(test)
+    add_bus_arguments(test, log_format=False)
 
 
 def _options(args: argparse.Namespace) -> dict:
     from protocol.handwheel.canbus import bus_config_from_args
 
-    options = bus_config_from_args(args)
-    return options
+    return bus_config_from_args(args)
 
 
 def run(args: argparse.Namespace) -> int:

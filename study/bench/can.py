@@ -1,0 +1,108 @@
+"""CAN figures: one lockstep tick over the virtual bus, and the profile's worst-case bus load.
+
+- can_tick_us_p99: p99 of one host tick of the CAN handwheel in lockstep (read and decode the
+  status, encode and send the command, send the sync, the simulated device's period in its own
+  thread, its status back), no pacing; baseline: the bare round trip of one frame through
+  python-can's virtual bus to an echo thread and back, measured in the same run.
+- bus_load_percent: the profile's worst-case (bit-stuffed) load at 1 Mbit/s with 1 kHz command and
+  status frames (protocol.handwheel.profile.bus_load_percent); baseline: one 8-byte frame at 1 kHz.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import threading
+import time
+import uuid
+
+PERIOD = 0.001
+
+
+def _p99(values: list[float]) -> float:
+    import numpy as np
+
+    return float(np.percentile(values, 99))
+
+
+def _hand(t: float, theta: float, omega: float) -> float:
+    return 3.0 * (0.5 * math.sin(math.pi * t) - theta) - 0.1 * omega
+
+
+def _can_tick_p99_us(n: int) -> float:
+    from protocol.handwheel.can import CanHandwheel
+
+    hw = CanHandwheel({"interface": "virtual"})
+    hw.attach_hand(_hand)
+    hw.connect()
+    hw.arm()
+    clock = time.perf_counter
+    times = []
+    try:
+        for k in range(200 + n):
+            start = clock()
+            s = hw.read()
+            hw.command(-2.0 * s.theta - 0.05 * s.omega)
+            hw.step(PERIOD)
+            times.append(clock() - start)
+    finally:
+        hw.close()
+    return _p99(times[200:]) * 1e6
+
+
+def _bare_round_trip_p99_us(n: int) -> float:
+    import can
+
+    channel = f"bench-{uuid.uuid4().hex[:8]}"
+    host = can.Bus(interface="virtual", channel=channel)
+    echo = can.Bus(interface="virtual", channel=channel)
+    stop = threading.Event()
+
+    def serve() -> None:
+        while not stop.is_set():
+            msg = echo.recv(0.05)
+            if msg is not None:
+                echo.send(msg)
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    msg = can.Message(arbitration_id=0x010, data=bytes(5), is_extended_id=False)
+    clock = time.perf_counter
+    times = []
+    try:
+        for _ in range(200 + n):
+            start = clock()
+            host.send(msg)
+            host.recv(1.0)
+            times.append(clock() - start)
+    finally:
+        stop.set()
+        thread.join(1.0)
+        host.shutdown()
+        echo.shutdown()
+    return _p99(times[200:]) * 1e6
+
+
+def run(quick: bool) -> dict:
+    from protocol.handwheel import profile as pf
+
+    repeats, n = (1, 500) if quick else (3, 2000)
+    ticks, bare = [], []
+    for _ in range(repeats):
+        bare.append(_bare_round_trip_p99_us(n))
+        ticks.append(_can_tick_p99_us(n))
+    tick, base = statistics.median(ticks), statistics.median(bare)
+    load = pf.bus_load_percent(1_000_000)
+    one_frame = pf.bus_load_percent(1_000_000, {pf.STATUS_ID: 1000.0})
+    return {
+        "can_tick_us_p99": {
+            "median": round(tick, 1), "unit": "us", "target": "< 1000 (one period at 1 kHz)", "repeats": repeats,
+            "baseline": {"name": "bare virtual-bus round trip to an echo thread", "median": round(base, 1)},
+            "ratio": round(tick / base, 2),
+        },
+        "bus_load_percent": {
+            "median": round(load, 2), "unit": "%", "target": "< 30 at 1 Mbit/s", "repeats": 1,
+            "baseline": {"name": "one 8-byte frame at 1 kHz", "median": round(one_frame, 2)},
+            "ratio": round(load / one_frame, 2),
+        },
+    }
