@@ -15,7 +15,7 @@ from protocol.clock import RealTimeClock, SimulatedClock, running_realtime
 from protocol.handwheel.sim import SimulatedHandwheel
 from protocol.loop import ControlLoop, Terminated, zero_torque_on_exit
 from protocol.safety import FaultKind, Phase, SafetyLimits, SafetySupervisor
-from protocol.telemetry import COLUMNS, TIMING_COLUMNS
+from protocol.telemetry import COLUMNS, TIMING_COLUMNS, TrialTelemetry
 
 DT = 0.001
 FRICTIONLESS = HandwheelParams(inertia=0.019, damping=0.368, coulomb=0.0, stiction=0.0)
@@ -340,3 +340,18 @@ def test_bad_loop_settings_are_refused():
         ControlLoop(wheel, FollowingPlant(), Spring(), sup, SimulatedClock(DT), speed_mps=math.nan)
     with pytest.raises(ParameterError, match="period"):
         ControlLoop(wheel, FollowingPlant(), Spring(), sup, SimulatedClock(0.002), speed_mps=1.0)
+
+
+def test_telemetry_round_trips_rows_and_summarises():
+    tel = TrialTelemetry(DT)
+    assert tel.n == 0 and math.isnan(tel.summary()["lateness_p99_us"])
+    rows = [tuple(float(10 * k + i) for i in range(len(COLUMNS))) for k in range(101)]
+    for row in rows:
+        tel.append(row)
+    cols = tel.to_columns()
+    assert tel.n == len(tel) == 101
+    for i, name in enumerate(COLUMNS):
+        assert np.array_equal(cols[name], np.array([row[i] for row in rows]))
+    lateness = cols["lateness_us"]
+    assert tel.summary()["lateness_p99_us"] == pytest.approx(np.percentile(lateness, 99))
+    assert tel.summary()["lateness_p50_us"] == pytest.approx(lateness[50])
