@@ -389,3 +389,20 @@ def test_free_running_device_arms_and_holds_torque():
         assert hw.read().current == pytest.approx(DeviceConfig().current(1.0), abs=pf.CURRENT_LSB)
     finally:
         hw.close()
+
+
+def test_reset_puts_the_simulated_wheel_at_rest_and_publishes_it(wheel):
+    wheel.attach_hand(lambda t, th, om: 1.0)
+    wheel.connect()
+    for _ in range(50):
+        wheel.command(0.0)
+        wheel.step(DT)
+    assert wheel.read().theta > 0.01
+    wheel.attach_hand(None)
+    wheel.reset(0.0, 0.0, t=0.0)
+    s = wheel.read()
+    assert s.theta == 0.0 and s.omega == 0.0
+    wheel.hand_torque = math.nan  # the runner clears it between trials
+    assert math.isnan(wheel.hand_torque)
+    with pytest.raises(ValueError, match="finite"):
+        wheel.reset(math.nan)

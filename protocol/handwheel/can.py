@@ -361,6 +361,27 @@ class CanHandwheel(Handwheel):
         """The simulated hand's torque during the last device period (nan on a real wheel)."""
         return self.device.firmware.hand_torque if self.device is not None else math.nan
 
+    @hand_torque.setter
+    def hand_torque(self, value: float) -> None:
+        if self.device is not None:
+            self.device.firmware.hand_torque = value
+
+    def reset(self, theta: float = 0.0, omega: float = 0.0, t: float | None = None) -> None:
+        """Simulated device only: put the wheel at (theta, omega), e.g. at a trial start, and publish
+        a status of it (lockstep: one period passes). A real wheel is where the person left it: no-op.
+
+        `t` is accepted for the driver interface's sake; the device keeps its own time.
+        """
+        if self.device is None or self._closed:
+            return
+        if not (math.isfinite(theta) and math.isfinite(omega)):
+            raise ParameterError(f"the wheel state must be finite, got theta={theta!r}, omega={omega!r}")
+        self.device.set_wheel(float(theta), float(omega))
+        if self.lockstep:
+            self.command(0.0)
+            self.step(self.period)
+            self.read()
+
     @property
     def bus_state(self) -> str:
         """ACTIVE, PASSIVE or ERROR (bus-off), as the adapter reports it."""

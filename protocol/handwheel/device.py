@@ -288,6 +288,11 @@ class SimulatedDevice:
         with self._cond:
             self.firmware.hand = hand
 
+    def set_wheel(self, theta: float, omega: float) -> None:
+        """Put the simulated wheel at (theta, omega) between periods (a trial's start)."""
+        with self._cond:
+            self.firmware.theta, self.firmware.omega = theta, omega
+
     # -- lockstep --------------------------------------------------------------------------------
 
     @property

@@ -1,0 +1,51 @@
+"""A whole (tiny) session over the full CAN path: runner -> registry -> CAN driver -> virtual bus -> simulated device."""
+
+from __future__ import annotations
+
+import can
+import pyarrow.parquet as pq
+import pytest
+
+from protocol.handwheel import profile as pf
+from study.store import read_json
+from test_session_support import MINI_TRIALS, check_exactly_once, events, run, write_config
+
+
+@pytest.fixture(scope="module")
+def can_session(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("can-session")
+    config = write_config(folder, trials=MINI_TRIALS)
+    code, _ = run(folder / "study", config, handwheel="can", driver_options={"interface": "virtual"})
+    return folder / "study", code
+
+
+def test_a_simulated_session_over_can_completes(can_session):
+    study, code = can_session
+    assert code == 0
+    check_exactly_once(study)
+    info = read_json(study / "sub-01" / "ses-01" / "sub-01_ses-01_session.json")
+    assert info["status"] == "completed" and info["simulated"] is True
+    evs = events(study)
+    assert all(e["status"] == "completed" for e in evs if e["event"] == "trial_ended")
+
+
+def test_the_session_logged_its_raw_frames(can_session):
+    study, _ = can_session
+    logs = sorted((study / "sub-01" / "ses-01" / "can").glob("*.blf"))
+    assert [p.name for p in logs] == ["sub-01_ses-01_can.blf"]
+    frames = list(can.LogReader(str(logs[0])))
+    ids = {m.arbitration_id for m in frames}
+    assert {pf.COMMAND_ID, pf.STATUS_ID, pf.HOST_HEARTBEAT_ID, pf.DEVICE_HEARTBEAT_ID} <= ids
+    statuses = [pf.decode(m.arbitration_id, bytes(m.data)) for m in frames if m.arbitration_id == pf.STATUS_ID]
+    assert all(isinstance(s, pf.Status) for s in statuses)
+    assert max(abs(s.angle) for s in statuses) > 0.3  # the trials really turned the wheel (30 deg returns)
+
+
+def test_telemetry_angles_are_on_the_profile_grid(can_session):
+    study, _ = can_session
+    files = sorted((study / "sub-01" / "ses-01" / "telemetry").glob("*.parquet"))
+    assert files
+    theta = pq.read_table(files[0]).column("theta").to_numpy()
+    theta = theta[theta == theta]
+    steps = theta / pf.ANGLE_LSB
+    assert abs(steps - steps.round()).max() < 1e-6  # every recorded angle came through the CAN status
