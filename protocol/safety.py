@@ -22,7 +22,7 @@ from protocol.handwheel.base import Fault, HandwheelState
 LATCHING_DEVICE_FAULTS = Fault(sum(f.value for f in Fault if f not in (Fault.NONE, Fault.NOT_ARMED)))
 
 
-class FaultKind(str, enum.Enum):
+class FaultKind(enum.StrEnum):
     """Why the supervisor latched (the `kind` of a FaultEvent, journalled as its value)."""
 
     BAD_REQUEST = "bad_request"  # the law returned NaN or infinity

@@ -368,3 +368,12 @@ def test_spectral_radius_predicts_the_simulated_wheel():
     assert sampled_wall_spectral_radius(600.0, 0.0, DT, J, B) > 1.0
     first, last = _wall_bounce_peak(600.0)
     assert last > 10 * first
+
+
+def test_fault_events_read_as_plain_words():
+    """The journal and the console print the kind as its id ("estop"), not as "FaultKind.ESTOP"."""
+    sup = running()
+    sup.estop(2.0, "drill")
+    event = sup.latched
+    assert f"{event.kind}: {event.detail}" == "estop: drill"
+    assert event.to_mapping() == {"t": 2.0, "kind": "estop", "detail": "drill"}
