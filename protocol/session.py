@@ -149,8 +149,8 @@ class Setup:
         """One trial attempt through the control loop: (telemetry, supervisor).
 
         A fresh plant and supervisor, the wheel reset to rest at centre where it can be, the
-        simulated participant's hand on a simulated wheel, soft-start arming, and the trial's
-        target recorded each tick. The run ends early when the supervisor latches or `watch(ctx)`
+        simulated participant's hand on a simulated wheel, soft-start arming, the trial's target
+        recorded each tick, and the drive disarmed again at the end. The run ends early when the supervisor latches or `watch(ctx)`
         (the console's hook) returns True. With a simulated wheel and clock this is a pure
         function of (configuration, condition, trial, seed): replay relies on it.
         """
@@ -178,6 +178,7 @@ class Setup:
         try:
             telemetry = loop.run(trial.duration_s, on_tick=on_tick)
         finally:
+            driver.disarm()  # the power stage is off between trials: the wheel is limp while people talk
             if driver.simulated:
                 driver.attach_hand(None)
         return telemetry, supervisor
@@ -272,9 +273,9 @@ class SessionRunner:
         if self.simulated_participant and not self.driver.simulated:
             self.driver.close()
             raise StudyError("--participant simulated needs a simulated handwheel: a real wheel is held by a person")
-        init_study(self.study.dir, name=self.config.study.name, description=self.config.study.description,
-                   pilot=self.config.study.pilot, simulated=self.simulated)
         try:
+            init_study(self.study.dir, name=self.config.study.name, description=self.config.study.description,
+                       pilot=self.config.study.pilot, simulated=self.simulated)
             if status == "new":
                 plan, done = self._start()
             else:
