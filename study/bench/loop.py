@@ -130,8 +130,8 @@ def _figure(values: list[float], unit: str, target: str, base_name: str, base_va
 
 def run(quick: bool = False) -> dict:
     repeats = 2 if quick else 5
-    paced_repeats = 1 if quick else 3
-    paced_s = 0.5 if quick else 2.0
+    paced_repeats = 2 if quick else 6  # short alternating blocks: both loops see the same machine load
+    paced_s = 0.5 if quick else 1.0
     ticks = 2000 if quick else 10000
     sim_s = 2.0 if quick else 10.0
 
