@@ -83,8 +83,8 @@ class SafetyLimits:
             ok = _is_number(value) and math.isfinite(value)
             ok = ok and (value > 0 if name in self._POSITIVE else value >= 0)
             if not ok:
-                bound = "positive" if name in self._POSITIVE else ">= 0"
-                raise ParameterError(f"safety.{name} must be a finite number {bound}, got {value!r}")
+                what = "a positive finite number" if name in self._POSITIVE else "a finite number >= 0"
+                raise ParameterError(f"safety.{name} must be {what}, got {value!r}")
         ticks = self.deadline_ticks
         if not (isinstance(ticks, int) and not isinstance(ticks, bool) and ticks >= 1):
             raise ParameterError(f"safety.deadline_ticks must be a whole number >= 1, got {ticks!r}")
