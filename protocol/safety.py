@@ -83,7 +83,7 @@ class SafetyLimits:
             ok = _is_number(value) and math.isfinite(value)
             ok = ok and (value > 0 if name in self._POSITIVE else value >= 0)
             if not ok:
-                what = "a positive finite number" if name in self._POSITIVE else "a finite number >= 0"
+                what = "a finite number > 0" if name in self._POSITIVE else "a finite number >= 0"
                 raise ParameterError(f"safety.{name} must be {what}, got {value!r}")
         ticks = self.deadline_ticks
         if not (isinstance(ticks, int) and not isinstance(ticks, bool) and ticks >= 1):

@@ -291,7 +291,7 @@ def test_limits_round_trip_and_defaults():
     ("mapping", "message"),
     [
         ({"max_torque": 5}, "safety.max_torque is not a known safety limit"),
-        ({"max_torque_nm": -1}, "safety.max_torque_nm must be a positive finite number, got -1"),
+        ({"max_torque_nm": -1}, "safety.max_torque_nm must be a finite number > 0, got -1"),
         ({"max_torque_nm": math.nan}, "safety.max_torque_nm must be"),
         ({"slew_nm_per_s": "fast"}, "safety.slew_nm_per_s must be"),
         ({"soft_start_s": True}, "safety.soft_start_s must be"),
