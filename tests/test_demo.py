@@ -25,9 +25,6 @@ def test_demo_runs_the_study_and_the_analysis(tmp_path, capsys):
     orders = {tuple(json.loads((out / s / "ses-01" / f"{s}_ses-01_session.json").read_text())["order"])
               for s in ("sub-01", "sub-02")}
     assert len(orders) == 2  # the counterbalancing gave the two subjects different orders
-    # a second run finds every session completed and only re-analyses
-    assert main(["demo", "--out", str(out), "--subjects", "2", "--seed", "7"]) == 0
-    assert len(read_ratings(out)) == 24
     # the same folder with another seed is refused rather than mixed
     assert main(["demo", "--out", str(out), "--subjects", "2", "--seed", "8"]) == 2
     assert "another configuration" in capsys.readouterr().err

@@ -74,6 +74,23 @@ def test_kill_9_then_resume_keeps_everything_exactly_once(tmp_path, k):
     assert kinds[-1] == "session_completed"
 
 
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_sigterm_or_ctrl_c_stops_cleanly_and_the_session_resumes(tmp_path, signum):
+    study, config = tmp_path / "study", write_config(tmp_path)
+    journal = study / "sub-01" / "ses-01" / "sub-01_ses-01_journal.jsonl"
+    proc = _start(study, config)
+    while _count_lines(journal) < 6 and proc.poll() is None:
+        time.sleep(0.0005)
+    proc.send_signal(signum)
+    proc.wait(timeout=30)
+    err = proc.stderr.read().decode()
+    assert proc.returncode == 128 + signum, err
+    assert "the torque is zero and the session is kept" in err and "Traceback" not in err
+    code, _ = run(study, config)
+    assert code == 0
+    check_exactly_once(study, n_trials=N_TRIALS)
+
+
 def test_kill_9_mid_write_leaves_a_partial_line_that_resume_recovers(tmp_path):
     study, config = tmp_path / "study", write_config(tmp_path)
     journal = study / "sub-01" / "ses-01" / "sub-01_ses-01_journal.jsonl"

@@ -74,9 +74,20 @@ def request_from_args(args: argparse.Namespace):
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+
     from protocol.console import open_console
+    from protocol.loop import Terminated
     from protocol.session import run_session
 
     request = request_from_args(args)
-    with open_console() as console:
-        return run_session(request, console)
+    again = f"run the same command to resume {args.subject}"
+    try:
+        with open_console() as console:
+            return run_session(request, console)
+    except Terminated as exc:
+        print(f"study run: {exc}; the torque is zero and the session is kept: {again}.", file=sys.stderr)
+        return 128 + exc.signum
+    except KeyboardInterrupt:
+        print(f"study run: interrupted; the torque is zero and the session is kept: {again}.", file=sys.stderr)
+        return 130
