@@ -406,3 +406,13 @@ def test_reset_puts_the_simulated_wheel_at_rest_and_publishes_it(wheel):
     assert math.isnan(wheel.hand_torque)
     with pytest.raises(ValueError, match="finite"):
         wheel.reset(math.nan)
+
+
+@pytest.mark.parametrize("ext", ["blf", "asc", "log"])
+def test_raw_log_takes_any_channel_name(tmp_path, ext):
+    # A private virtual channel may end in digits that no log format can store as a channel number.
+    hw = CanHandwheel({"interface": "virtual", "channel": "steerfeel-8a1234567890"}, log_path=tmp_path / f"c.{ext}")
+    hw.connect()
+    hw.close()
+    assert len(list(can.LogReader(str(tmp_path / f"c.{ext}")))) == hw.raw_log.frames > 0
+    assert canbus._log_channel("can1") == 1 and canbus._log_channel("PCAN_USBBUS1") == 1

@@ -10,6 +10,7 @@ ASCII) or .log (can-utils candump).
 from __future__ import annotations
 
 import argparse
+import functools
 import threading
 import uuid
 from pathlib import Path
@@ -138,6 +139,16 @@ def free_log_path(path: Path) -> Path:
         n += 1
 
 
+@functools.lru_cache(maxsize=64)
+def _log_channel(channel: str) -> int | None:
+    """A channel name as the log formats store it (can0 -> 0, PCAN_USBBUS1 -> 1); None (the default
+    channel) for names without a small number, such as the virtual bus's private session names."""
+    from can.util import channel2int
+
+    number = channel2int(channel)
+    return number if number is not None and 0 <= number <= 255 else None
+
+
 class RawLog:
     """Every frame sent and received, written through a python-can writer chosen by the file suffix.
 
@@ -161,6 +172,8 @@ class RawLog:
         self.closed = False
 
     def write(self, msg) -> None:
+        if msg.channel is not None and not isinstance(msg.channel, int):
+            msg.channel = _log_channel(msg.channel)
         with self._lock:
             if not self.closed:
                 self._writer.on_message_received(msg)
