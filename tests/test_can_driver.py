@@ -416,3 +416,16 @@ def test_raw_log_takes_any_channel_name(tmp_path, ext):
     hw.close()
     assert len(list(can.LogReader(str(tmp_path / f"c.{ext}")))) == hw.raw_log.frames > 0
     assert canbus._log_channel("can1") == 1 and canbus._log_channel("PCAN_USBBUS1") == 1
+
+
+def test_arm_starts_with_a_heartbeat_then_reset_then_enable(tmp_path):
+    hw = CanHandwheel({"interface": "virtual"}, log_path=tmp_path / "can.asc")
+    hw.connect()
+    hw.arm()
+    hw.close()
+    sent = [pf.decode(m.arbitration_id, bytes(m.data)) for m in can.LogReader(str(tmp_path / "can.asc"))
+            if m.arbitration_id in (pf.COMMAND_ID, pf.HOST_HEARTBEAT_ID)]
+    kinds = [(type(d).__name__, getattr(d, "fault_reset", None), getattr(d, "enable", None)) for d in sent]
+    assert kinds[:2] == [("HostHeartbeat", None, None), ("Command", False, False)]  # connect()
+    assert kinds[2:6] == [("HostHeartbeat", None, None), ("Command", True, False), ("Command", True, False),
+                          ("Command", False, True)]  # arm()

@@ -314,6 +314,7 @@ class CanHandwheel(Handwheel):
         """
         self._estop_request = False
         self._enable = False
+        self._send_heartbeat()  # after a pause (between trials) the device's heartbeat timeout has run out
         for _ in range(2):  # after lost frames the first may be a rejected counter jump: the second resyncs
             self._send_command(0.0, enable=False, fault_reset=True)
         self._enable = True
