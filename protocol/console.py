@@ -15,6 +15,7 @@ import queue
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import TextIO
 
@@ -52,6 +53,9 @@ class Console:
         self.inp = inp or sys.stdin
         self.status = LiveStatus()
         self._keys: queue.SimpleQueue[str] = queue.SimpleQueue()
+        #: Called at once (from the key reader's thread) when e-stop is pressed during a trial: the
+        #: runner sets it to latch the safety supervisor without waiting for the next key poll.
+        self.estop_hook: Callable[[], None] | None = None
 
     # -- lifecycle --------------------------------------------------------------------------
     def __enter__(self) -> Console:
@@ -111,8 +115,13 @@ class Console:
 
     def press(self, key: str) -> None:
         """Queue an operator key as if typed (the live key reader and scripted drills use it)."""
-        if key in KEYS:
-            self._keys.put(KEYS[key])
+        if key not in KEYS:
+            return
+        hook = self.estop_hook
+        if key == "e" and hook is not None:
+            hook()  # the runner latches the supervisor now and ends the trial itself
+            return
+        self._keys.put(KEYS[key])
 
 
 class LiveConsole(Console):

@@ -145,18 +145,20 @@ class Setup:
 
         return RealTimeClock(self.dt) if realtime else SimulatedClock(self.dt, speed=speed)
 
-    def run_trial(self, driver, condition: str, trial: Trial, seed: int, clock, *, on_fault=None, watch=None):
+    def run_trial(self, driver, condition: str, trial: Trial, seed: int, clock, *, on_fault=None, watch=None,
+                  supervisor=None):
         """One trial attempt through the control loop: (telemetry, supervisor).
 
-        A fresh plant and supervisor, the wheel reset to rest at centre where it can be, the
-        simulated participant's hand on a simulated wheel, soft-start arming, the trial's target
-        recorded each tick, and the drive disarmed again at the end. The run ends early when the supervisor latches or `watch(ctx)`
-        (the console's hook) returns True. With a simulated wheel and clock this is a pure
+        A fresh plant and supervisor (unless one is given), the wheel reset to rest at centre
+        where it can be, the simulated participant's hand on a simulated wheel, soft-start
+        arming, the trial's target recorded each tick, and the drive disarmed again at the end.
+        The run ends early when the supervisor latches or `watch(ctx)` (the console's hook)
+        returns True. With a simulated wheel and clock this is a pure
         function of (configuration, condition, trial, seed): replay relies on it.
         """
         from protocol.loop import ControlLoop
 
-        supervisor = self.supervisor(on_fault)
+        supervisor = supervisor if supervisor is not None else self.supervisor(on_fault)
         if hasattr(driver, "reset"):
             driver.reset(0.0, 0.0, t=0.0)
             if hasattr(driver, "hand_torque"):
@@ -456,8 +458,13 @@ class SessionRunner:
         action: list[str] = []
         cue = trial.cue
 
+        supervisor = self.setup.supervisor(on_fault)
+        seen: list = []  # the loop's tick context (one object, updated in place) once a tick has run
+
         def watch(ctx) -> bool:
             """Console updates and operator keys, 50 times a second."""
+            if not seen:
+                seen.append(ctx)
             if ctx.index % UPDATE_EVERY:
                 return False
             state = ctx.state
@@ -465,16 +472,24 @@ class SessionRunner:
                 console.update(ctx.t, state.theta, ctx.tau_cmd, ctx.target, cue(ctx.t))
             key = console.poll_key()
             if key is None:
-                return False
+                return bool(action)  # an e-stop from the key reader's thread ends the trial too
             action.append(key)
             if key == "estop":
-                ctx.supervisor.estop(ctx.t, "operator e-stop key")
-                driver.estop()
+                supervisor.estop(ctx.t, "operator e-stop key")
             return True
 
+        def estop_now() -> None:
+            """The e-stop key, from the key reader's thread: latch at once (effective by the next tick)."""
+            action.append("estop")
+            supervisor.estop(seen[0].t if seen else 0.0, "operator e-stop key")
+
         clock = self.setup.clock(self.realtime, self.request.speed)
-        telemetry, supervisor = self.setup.run_trial(driver, condition, trial, seed, clock, on_fault=on_fault,
-                                                     watch=watch)
+        console.estop_hook = estop_now
+        try:
+            telemetry, _ = self.setup.run_trial(driver, condition, trial, seed, clock, supervisor=supervisor,
+                                                watch=watch)
+        finally:
+            console.estop_hook = None
         columns = telemetry.to_columns()
         status, reason = "completed", ""
         if action:
@@ -502,6 +517,7 @@ class SessionRunner:
 
     def _operator_action(self, key: str, trial: Trial) -> tuple[str, str]:
         if key == "estop":
+            self.driver.estop()  # latch the device too, until the next arm
             self.data("estop", trial_id=trial.trial_id, reason="operator e-stop key")
             return "failed", "operator e-stop"
         if key == "pause":

@@ -112,8 +112,9 @@ def test_a_real_wheel_cannot_have_a_simulated_participant(tmp_path):
     assert not (tmp_path / "study" / "sub-01").exists()
 
 
-def test_an_estop_fails_the_trial_and_it_runs_again_as_attempt_2(tmp_path):
-    console = ScriptedConsole(keys={(2, 10): "estop"})
+@pytest.mark.parametrize("key", ["estop", "e-key"])
+def test_an_estop_fails_the_trial_and_it_runs_again_as_attempt_2(tmp_path, key):
+    console = ScriptedConsole(keys={(2, 10): key})
     code, _ = run(tmp_path / "study", write_config(tmp_path), console=console)
     assert code == 0
     evs = events(tmp_path / "study")

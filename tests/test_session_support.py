@@ -59,6 +59,9 @@ class ScriptedConsole(Console):
     def poll_key(self):
         key = self.keys.pop((self.trial_number, self._tick), None)
         self._tick += 1
+        if key == "e-key":  # typed on the terminal: the key reader hands it to the e-stop hook at once
+            self.press("e")
+            return super().poll_key()
         return key
 
     @property
