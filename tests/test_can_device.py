@@ -3,6 +3,8 @@
 import math
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conditions.errors import ParameterError
 from conditions.handwheel import HandwheelParams, handwheel_step
@@ -197,3 +199,46 @@ def test_heartbeat_every_100_ms(host):
 def test_bad_device_config_is_one_sentence(bad):
     with pytest.raises(ParameterError, match=r"^device\.\w+ must"):
         DeviceConfig(**bad)
+
+
+# One period of host behaviour: what (if anything) arrives before the device's period.
+ACTIONS = st.sampled_from(["valid", "valid", "valid", "valid", "missing", "corrupt", "repeat", "estop", "rearm"])
+
+
+@settings(max_examples=150, deadline=None)
+@given(actions=st.lists(ACTIONS, min_size=1, max_size=60), torques=st.lists(st.floats(-30, 30), min_size=60, max_size=60))
+def test_firmware_invariants_under_any_frame_sequence(actions, torques):
+    """Torque within the device limit; zero after a bad frame, after watchdog silence, and while latched."""
+    fw = DeviceFirmware()
+    host = Host(fw)
+    host.arm()
+    limit = fw.config.torque_limit_nm
+    silent = 0
+    latched = False
+    for action, torque in zip(actions, torques):
+        bad = False
+        if action == "valid":
+            host.send(torque)
+        elif action == "corrupt":
+            data = bytearray(pf.encode_command(pf.Command(torque, True, host.counter)))
+            data[0] ^= 0x01
+            fw.on_frame(pf.COMMAND_ID, bytes(data))
+            bad = True
+        elif action == "repeat":
+            host.send(torque, counter=(host.counter - 1) % 16)
+            bad = True
+        elif action == "estop":
+            host.send(0.0, enable=False, estop=True)
+            latched = True
+        elif action == "rearm":
+            host.arm()
+            latched = False
+        silent = silent + 1 if action in ("missing", "corrupt", "repeat") else 0
+        if silent >= fw.config.watchdog_periods:
+            latched = True
+        host.status()
+        assert abs(fw.tau_motor) <= limit
+        if bad or latched or silent >= fw.config.watchdog_periods:
+            assert fw.tau_motor == 0.0, (action, silent, latched)
+        if action == "valid" and not latched:
+            assert fw.tau_motor == pytest.approx(max(-limit, min(limit, round(torque, 3))), abs=1e-9)
