@@ -361,6 +361,9 @@ class SessionRunner:
         if bool(started.get("simulated_participant")) != self.simulated_participant:
             raise StudyError(f"{self.paths.subject} {self.paths.session} was started with --participant "
                              f"{started.get('participant')}; resume it the same way")
+        if started.get("driver") not in (None, self.request.handwheel):
+            raise StudyError(f"{self.paths.subject} {self.paths.session} was started with --handwheel "
+                             f"{started['driver']}; resume it on the same handwheel")
         if self.request.order is not None and list(self.request.order) != list(started["order"]):
             raise StudyError("--order cannot change the order of a session that has started; it keeps "
                              f"{','.join(started['order'])}")

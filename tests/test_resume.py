@@ -193,7 +193,7 @@ def test_a_changed_configuration_refuses_the_resume(tmp_path, monkeypatch, capsy
     check_exactly_once(study, n_trials=N_TRIALS)
 
 
-def test_resume_must_keep_the_participant_kind(tmp_path, monkeypatch):
+def test_resume_must_keep_the_participant_and_the_handwheel(tmp_path, monkeypatch):
     from study.errors import StudyError
 
     study, config = tmp_path / "study", write_config(tmp_path)
@@ -204,3 +204,5 @@ def test_resume_must_keep_the_participant_kind(tmp_path, monkeypatch):
     monkeypatch.setattr(Journal, "append", real_append)
     with pytest.raises(StudyError, match="resume it the same way"):
         run(study, config, participant="human")
+    with pytest.raises(StudyError, match="resume it on the same handwheel"):
+        run(study, config, handwheel="can", driver_options={"interface": "virtual"})
