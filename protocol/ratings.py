@@ -46,7 +46,8 @@ class Scale:
 
 def from_config(ratings: Mapping) -> tuple[list[Factor], Scale, bool]:
     """Factors, scale and allow_change from a validated `[ratings]` mapping (StudyConfig.to_mapping)."""
-    factors = [Factor(str(f["id"]), str(f.get("label", f["id"])), str(f.get("question", f["id"]))) for f in ratings["factors"]]
+    factors = [Factor(str(f["id"]), str(f.get("label", f["id"])), str(f.get("question", f["id"])))
+               for f in ratings["factors"]]
     anchors = tuple((int(a["low"]), int(a["high"]), str(a["text"])) for a in ratings.get("anchors", ()))
     scale = Scale(int(ratings["scale_min"]), int(ratings["scale_max"]), anchors)
     return factors, scale, bool(ratings.get("allow_change", True))

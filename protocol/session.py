@@ -237,9 +237,11 @@ class SessionRunner:
         ids = list(self.config.conditions.ids)
         if request.order is not None:
             if sorted(request.order) != sorted(ids):
-                raise StudyError(f"--order must list each condition once ({', '.join(ids)}), got {','.join(request.order)}")
+                raise StudyError(f"--order must list each condition once ({', '.join(ids)}), "
+                                 f"got {','.join(request.order)}")
             if not (request.order_reason or "").strip():
-                raise StudyError("--order needs --order-reason: an override of the counterbalanced order is recorded with its reason")
+                raise StudyError("--order needs --order-reason: an override of the counterbalanced order is "
+                                 "recorded with its reason")
         elif request.order_reason:
             raise StudyError("--order-reason is only used with --order")
         study_dir = Path(request.study_dir) if request.study_dir else Path("data") / self.config.study.name
@@ -498,7 +500,8 @@ class SessionRunner:
         if action:
             status, reason = self._operator_action(action[0], trial)
         elif supervisor.latched is not None:
-            status, reason = "failed", f"{getattr(supervisor.latched.kind, 'value', supervisor.latched.kind)}: {supervisor.latched.detail}"
+            fault = supervisor.latched
+            status, reason = "failed", f"{getattr(fault.kind, 'value', fault.kind)}: {fault.detail}"
         elif telemetry.ended_early:
             status, reason = "failed", "the trial ended early"
         rel = self.paths.telemetry_file(condition, trial.trial_id, attempt)

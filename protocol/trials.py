@@ -67,7 +67,8 @@ class Familiarisation(Trial):
 
     def plan(self, t: float) -> HandPlan:
         a = self.amplitude
-        return HandPlan(HandMode.TRACK, 0.75 * a * math.sin(2 * math.pi * 0.25 * t) + 0.25 * a * math.sin(2 * math.pi * 0.7 * t))
+        angle = 0.75 * a * math.sin(2 * math.pi * 0.25 * t) + 0.25 * a * math.sin(2 * math.pi * 0.7 * t)
+        return HandPlan(HandMode.TRACK, angle)
 
     def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
         theta, tau = columns["theta"], columns["tau_cmd"]
@@ -135,9 +136,9 @@ def free_return_measures(t: np.ndarray, theta: np.ndarray, release_angle: float,
     """
     nan = math.nan
     if len(t) < 2:
-        return dict.fromkeys(
-            ("angle_at_release_deg", "return_time_s", "overshoot_deg", "oscillations", "residual_deg", "settling_time_s"), nan
-        )
+        keys = ("angle_at_release_deg", "return_time_s", "overshoot_deg", "oscillations", "residual_deg",
+                "settling_time_s")
+        return dict.fromkeys(keys, nan)
     side = 1.0 if release_angle >= 0 else -1.0
     signed = side * theta / DEG  # degrees, positive on the release side
     t = t - t[0]

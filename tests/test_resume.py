@@ -198,7 +198,12 @@ def test_resume_must_keep_the_participant_and_the_handwheel(tmp_path, monkeypatc
 
     study, config = tmp_path / "study", write_config(tmp_path)
     real_append = Journal.append
-    monkeypatch.setattr(Journal, "append", lambda self, e: (_ for _ in ()).throw(Crash()) if e.get("event") == "trial_ended" else real_append(self, e))
+    def crash_on_trial_end(self, event):
+        if event.get("event") == "trial_ended":
+            raise Crash("crash")
+        return real_append(self, event)
+
+    monkeypatch.setattr(Journal, "append", crash_on_trial_end)
     with pytest.raises(Crash):
         run(study, config)
     monkeypatch.setattr(Journal, "append", real_append)

@@ -240,3 +240,16 @@ def test_declining_to_start_a_trial_on_a_real_wheel_pauses_and_can_abort(tmp_pat
     assert code == 1
     kinds = [e["event"] for e in events(tmp_path / "study")]
     assert "trial_started" not in kinds and kinds[-2:] == ["pause", "session_aborted"]
+
+
+def test_a_trial_failing_three_times_on_a_simulated_wheel_is_left_failed(tmp_path):
+    from test_session_support import MINI_TRIALS
+
+    console = ScriptedConsole(keys={(2, 10): "estop", (3, 10): "estop", (4, 10): "estop"})
+    code, _ = run(tmp_path / "study", write_config(tmp_path, MINI_TRIALS), console=console)
+    assert code == 0
+    ended = [(e["trial_id"], e["attempt"], e["status"]) for e in events(tmp_path / "study") if e["event"] == "trial_ended"]
+    second = ended[1][0]
+    assert [x for x in ended if x[0] == second][:3] == [(second, n, "failed") for n in (1, 2, 3)]
+    assert "failed 3 times; it is left failed" in console.transcript
+    assert len(ended) == 3 * 3 + 2  # the session went on

@@ -71,7 +71,8 @@ class ScriptedConsole(Console):
 
 def run(study_dir: Path, config: Path, *, subject="sub-01", console=None, **kw) -> tuple[int, Console]:
     console = console or ScriptedConsole()
-    request = RunRequest(subject=subject, study_dir=study_dir, config_path=config, participant=kw.pop("participant", "simulated"),
+    participant = kw.pop("participant", "simulated")
+    request = RunRequest(subject=subject, study_dir=study_dir, config_path=config, participant=participant,
                          speed=None, **kw)
     return run_session(request, console), console
 
