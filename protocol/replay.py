@@ -36,8 +36,16 @@ class StoredTrial:
     attempt: int
     seed: int
     status: str
+    reason: str | None
     telemetry: Path
     n_samples: int
+
+    @property
+    def ended_by_operator(self) -> bool:
+        """Stopped by an operator key at a moment of the operator's choosing (not a function of the seeds)."""
+        from protocol.session import OPERATOR_ESTOP
+
+        return self.status in ("skipped", "aborted") or self.reason == OPERATOR_ESTOP
 
 
 @dataclass(frozen=True)
@@ -82,7 +90,8 @@ class StoredSession:
                 continue
             key = (e["condition"], e["trial_id"], e["attempt"])
             out.append(StoredTrial(e["condition"], e["trial_id"], int(e["attempt"]), int(seeds.get(key) or 0),
-                                   e["status"], self.paths.dir / e["telemetry"], int(e.get("n_samples") or 0)))
+                                   e["status"], e.get("reason"), self.paths.dir / e["telemetry"],
+                                   int(e.get("n_samples") or 0)))
         return out
 
 
@@ -205,7 +214,7 @@ def check_session(session_dir: Path, *, echo=print) -> Difference | None:
         recorded = {c: frame[c].to_numpy() for c in frame.columns}
         if stored.closed_loop:
             replayed = replay_closed_loop(stored, trial)
-            if trial.status in ("skipped", "aborted"):  # ended by an operator key: a prefix of the full run
+            if trial.ended_by_operator:  # the stored samples are a prefix of the full run
                 replayed = {c: v[: len(frame)] for c, v in replayed.items()}
             columns = [c for c in frame.columns if c not in TIMING_COLUMNS]
         else:

@@ -39,6 +39,7 @@ from protocol.trials import SweepTrial, Trial, build_trials
 from study.errors import StudyError
 
 DONE = ("completed", "skipped")  # trial statuses that are not run again
+OPERATOR_ESTOP = "operator e-stop"  # the reason of a trial ended by the e-stop key
 UPDATE_EVERY = 20  # ticks between console updates and key polls (50 Hz at 1 kHz)
 
 
@@ -525,7 +526,7 @@ class SessionRunner:
         if key == "estop":
             self.driver.estop()  # latch the device too, until the next arm
             self.data("estop", trial_id=trial.trial_id, reason="operator e-stop key")
-            return "failed", "operator e-stop"
+            return "failed", OPERATOR_ESTOP
         if key == "pause":
             return "paused", "paused by the operator"
         if key == "skip":

@@ -46,6 +46,15 @@ def test_a_simulated_session_is_reproduced_exactly(session, capsys):
     assert "every stored sample was reproduced" in capsys.readouterr().out
 
 
+def test_trials_ended_by_operator_keys_are_reproduced_up_to_the_key(tmp_path):
+    from test_session_support import ScriptedConsole
+
+    console = ScriptedConsole(answers=["tired"], keys={(2, 10): "estop", (4, 30): "e-key", (6, 7): "skip"})
+    code, _ = run(tmp_path / "study", write_config(tmp_path, MINI_TRIALS), console=console)
+    assert code == 0
+    assert check_session(tmp_path / "study" / "sub-01" / "ses-01", echo=lambda s: None) is None
+
+
 def test_one_changed_sample_is_named(copy, capsys):
     telemetry = sorted((copy / "telemetry").glob("*.parquet"))[1]
     _tamper(telemetry, "theta", 123, 1e-12)
