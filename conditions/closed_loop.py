@@ -8,10 +8,16 @@ One tick k (t = k*dt), in the order of the real control loop:
 With a prescribed motion the wheel follows it exactly and tau_hand is the torque the hand must
 apply for that (what the driver feels); otherwise eq. (1) moves the wheel. Deterministic: no
 clock, no global state; the same inputs give bit-identical arrays.
+
+Two implementations of the same tick: the pure-Python reference below, and a numba-compiled
+kernel (`conditions/kernel.py`) that gives bit-identical arrays about 100 times faster; `simulate`
+uses the kernel when numba is importable and the inputs are ones it knows (a registered law, a
+motion, hands off, a `HoldingHand` or a time-only hand with `sample`), else the reference.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, fields
 
@@ -53,13 +59,64 @@ class SimResult:
         return {f.name: getattr(self, f.name) for f in fields(self) if isinstance(getattr(self, f.name), np.ndarray)}
 
 
-def _motion_arrays(motion: Motion, t: np.ndarray) -> tuple[list[float], list[float]]:
+@dataclass(frozen=True)
+class HoldingHand:
+    """A hand holding the wheel at `angle` [rad] as a spring-damper until time `until` [s], then off.
+
+    tau_hand = stiffness*(angle - theta) - damping*omega while t < until, else 0 (a release test).
+    """
+
+    angle: float
+    stiffness: float
+    damping: float = 0.0
+    until: float = math.inf
+
+    def __post_init__(self) -> None:
+        for name in ("angle", "stiffness", "damping"):
+            if not math.isfinite(getattr(self, name)):
+                raise ParameterError(f"a holding hand needs a finite {name}, got {getattr(self, name)}")
+        if self.stiffness < 0 or self.damping < 0 or math.isnan(self.until):
+            raise ParameterError("a holding hand needs a stiffness and a damping >= 0 and a release time")
+
+    def __call__(self, t: float, theta: float, omega: float) -> float:
+        return self.stiffness * (self.angle - theta) - self.damping * omega if t < self.until else 0.0
+
+
+@dataclass(frozen=True)
+class TabulatedHand:
+    """A hand torque [N m] that depends on time only: linear between (times, torques), held outside."""
+
+    times: tuple[float, ...]
+    torques: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        t = np.asarray(self.times, dtype=float)
+        tau = np.asarray(self.torques, dtype=float)
+        if t.ndim != 1 or t.shape != tau.shape or len(t) == 0:
+            raise ParameterError("a tabulated hand needs as many torques as times, at least one")
+        if not (np.all(np.isfinite(t)) and np.all(np.isfinite(tau)) and np.all(np.diff(t) > 0)):
+            raise ParameterError("a tabulated hand needs finite torques at finite, increasing times")
+        object.__setattr__(self, "times", tuple(t.tolist()))
+        object.__setattr__(self, "torques", tuple(tau.tolist()))
+
+    def sample(self, t: np.ndarray) -> np.ndarray:
+        """The torque at each time of t (the closed loop tabulates the whole run once)."""
+        return np.interp(np.asarray(t, dtype=float), self.times, self.torques)
+
+    def __call__(self, t: float, theta: float, omega: float) -> float:
+        return float(self.sample(np.asarray([t]))[0])
+
+
+def _motion_arrays(motion: Motion, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     sample = getattr(motion, "sample", None)
     if sample is not None:
         theta, omega = sample(t)
-        return np.asarray(theta, dtype=float).tolist(), np.asarray(omega, dtype=float).tolist()
+        return np.asarray(theta, dtype=float), np.asarray(omega, dtype=float)
     pairs = [motion(float(x)) for x in t]
-    return [float(p[0]) for p in pairs], [float(p[1]) for p in pairs]
+    return np.array([float(p[0]) for p in pairs]), np.array([float(p[1]) for p in pairs])
+
+
+KERNELS = ("auto", "numba", "python")
 
 
 def simulate(
@@ -71,31 +128,86 @@ def simulate(
     hand: Hand | None = None,
     theta0: float = 0.0,
     omega0: float = 0.0,
+    kernel: str = "auto",
 ) -> SimResult:
     """Run the closed loop for `duration` seconds, driven by `motion` or by `hand` (None: hands off).
 
     `theta0`/`omega0` start a wheel that is not driven by a motion (a motion starts at motion(0)).
-    The roadwheel and vehicle start straight ahead and at rest.
+    The roadwheel and vehicle start straight ahead and at rest. A hand with a `sample(t)` method
+    depends on time only and is tabulated once. `kernel`: "python" the reference loop, "numba"
+    the compiled kernel (ParameterError if it cannot run these inputs), "auto" the kernel when it can.
     """
     if motion is not None and hand is not None:
         raise ParameterError("give a prescribed motion or a hand torque, not both")
     if not duration > 0:
         raise ParameterError(f"duration must be > 0 s, got {duration}")
+    if kernel not in KERNELS:
+        raise ParameterError(f"kernel must be one of {', '.join(KERNELS)}, got {kernel!r}")
     dt = params.dt
     n = int(round(duration / dt))
     t = np.arange(n + 1) * dt
+    th_path = om_path = hand_table = None
+    if motion is not None:
+        th_path, om_path = _motion_arrays(motion, t)
+        theta0, omega0 = th_path[0], om_path[0]
+    elif hand is not None and getattr(hand, "sample", None) is not None:
+        hand_table = np.asarray(hand.sample(t[:n]), dtype=float).reshape(n)
+    arrays = None if kernel == "python" else _kernel_arrays(
+        law, params, n, kernel == "numba", th_path, om_path, hand, hand_table, float(theta0), float(omega0))
+    if arrays is None:
+        arrays = _python_arrays(law, params, n, th_path, om_path, hand, hand_table, float(theta0), float(omega0))
+    ratio = params.roadwheel.steering_ratio
+    return SimResult(
+        t=t[:n], theta=arrays["theta"], omega=arrays["omega"], tau_law=arrays["tau_law"],
+        tau_hand=arrays["tau_hand"], theta_rw=arrays["theta_p"] / ratio, omega_rw=arrays["omega_p"] / ratio,
+        tau_rw_motor=arrays["tau_rw"], aligning_torque=arrays["tau_a"], current=arrays["current"],
+        current_measured=arrays["current_measured"], lateral_accel=arrays["lateral_accel"],
+        tracking_error=arrays["error"], steering_ratio=ratio, speed=params.vehicle.speed, dt=dt,
+    )
+
+
+def _kernel_arrays(law, params, n, required, th_path, om_path, hand, hand_table, theta0, omega0):
+    """The compiled kernel's arrays, or None where the reference must run (or ParameterError if required)."""
+    from conditions import kernel
+
+    def unsupported(why: str) -> None:
+        if required:
+            raise ParameterError(f"the numba kernel cannot run this simulation: {why}")
+        return None
+
+    if not kernel.available():
+        return unsupported("numba is not installed")
+    if th_path is not None:
+        drive, extra = kernel.MOTION, {"th_path": th_path, "om_path": om_path}
+    elif hand_table is not None:
+        drive, extra = kernel.HAND_TABLE, {"hand_table": hand_table}
+    elif type(hand) is HoldingHand:
+        drive, extra = kernel.HAND_HOLD, {"hand_params": np.array([hand.stiffness, hand.angle, hand.damping, hand.until])}
+    elif hand is None:
+        drive, extra = kernel.HANDS_OFF, {}
+    else:
+        return unsupported("a hand torque callable runs in Python (use HoldingHand or a hand with sample(t))")
+    arrays = kernel.run(law, params, n, drive, theta0=theta0, omega0=omega0, **extra)
+    if arrays is None:
+        return unsupported(f"it does not know the law {type(law).__name__}")
+    if not all(np.isfinite(a).all() for a in arrays.values()):
+        return None  # a diverged run: the reference reproduces its values or its error exactly
+    return arrays
+
+
+def _python_arrays(law, params, n, th_path, om_path, hand, hand_table, theta, omega) -> dict[str, np.ndarray]:
+    """The reference loop in pure Python: the per-tick arrays by name."""
+    dt = params.dt
     hw = params.handwheel
     plant = RoadwheelPlant(params)
     speed = params.vehicle.speed
     fast = getattr(law, "_torque", None)
     torque = fast if fast is not None else (lambda th, om, i, v: law.torque(LawInput(th, om, i, v)))
     advance = plant.advance
-
-    if motion is not None:
-        th_path, om_path = _motion_arrays(motion, t)
-        theta, omega = th_path[0], om_path[0]
-    else:
-        theta, omega = float(theta0), float(omega0)
+    motion = th_path is not None
+    if motion:
+        th_path, om_path = th_path.tolist(), om_path.tolist()
+    table = hand_table.tolist() if hand_table is not None else None
     J, b, fc = hw.inertia, hw.damping, hw.coulomb
 
     rec = {name: [0.0] * n for name in (
@@ -109,26 +221,19 @@ def simulate(
     for k in range(n):
         i_meas = advance(theta, omega)
         tau = torque(theta, omega, i_meas, speed)
-        tk = k * dt
-        if motion is not None:
+        if motion:
             th_next, om_next = th_path[k + 1], om_path[k + 1]
             friction = fc if om_next > 0.0 else (-fc if om_next < 0.0 else 0.0)
             tau_h = (J * (om_next - omega) + dt * (b * om_next + friction)) / dt - tau
         else:
-            tau_h = hand(tk, theta, omega) if hand is not None else 0.0
+            if table is not None:
+                tau_h = table[k]
+            else:
+                tau_h = hand(k * dt, theta, omega) if hand is not None else 0.0
             th_next, om_next = handwheel_step(hw, theta, omega, tau + tau_h, dt)
         r_th[k], r_om[k], r_law[k], r_hand[k] = theta, omega, tau, tau_h
         r_thp[k], r_omp[k], r_trw[k], r_ta[k] = plant.theta_p, plant.omega_p, plant.tau_rw, plant.tau_a
         r_i[k], r_im[k], r_err[k] = plant.current, i_meas, plant.error
         r_ay[k] = vehicle.lateral_accel if contact else 0.0
         theta, omega = th_next, om_next
-
-    ratio = plant.ratio
-    arr = {k: np.asarray(v, dtype=float) for k, v in rec.items()}
-    return SimResult(
-        t=t[:n], theta=arr["theta"], omega=arr["omega"], tau_law=arr["tau_law"], tau_hand=arr["tau_hand"],
-        theta_rw=arr["theta_p"] / ratio, omega_rw=arr["omega_p"] / ratio, tau_rw_motor=arr["tau_rw"],
-        aligning_torque=arr["tau_a"], current=arr["current"], current_measured=arr["current_measured"],
-        lateral_accel=arr["lateral_accel"], tracking_error=arr["error"], steering_ratio=ratio,
-        speed=speed, dt=dt,
-    )
+    return {k: np.asarray(v, dtype=float) for k, v in rec.items()}
