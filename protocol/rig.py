@@ -74,7 +74,7 @@ class _Rig:
         if hw.lockstep:
             hw.step(self.period)
         else:
-            self._next += self.period
+            self._next = max(self._next + self.period, time.monotonic() - self.period)  # no catch-up burst
             while (delay := self._next - time.monotonic()) > 0:
                 time.sleep(delay if delay > 0.0003 else 0)
         self.state = hw.read()
@@ -129,10 +129,11 @@ def _device_drill(rig: _Rig, name: str, flag: Fault, inject: Callable[[_Rig], No
 
 
 def _watchdog_ms(rig: _Rig) -> float:
+    """The device's watchdog time as its heartbeat reports it, plus one status period on a
+    free-running device (the host sees the reaction in the next status, up to a period later)."""
     hb = rig.hw.device_heartbeat
-    if hb is not None:
-        return float(hb.watchdog_ms)
-    return float(rig.hw.device_config.watchdog_ms)
+    watchdog = float(hb.watchdog_ms) if hb is not None else float(rig.hw.device_config.watchdog_ms)
+    return watchdog if rig.hw.lockstep else watchdog + rig.period * 1e3
 
 
 def drill_command_silence(rig: _Rig) -> DrillResult:

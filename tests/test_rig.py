@@ -113,3 +113,13 @@ def test_cli_bad_bitrate_is_rejected_by_the_parser(capsys):
         main(["rig", "check", "--can-interface", "virtual", "--can-bitrate", "fast"])
     assert exc.value.code == 2
     assert "whole number" in capsys.readouterr().err
+
+
+def test_device_drills_on_a_free_running_device():
+    # Real-time pacing as on a real rig (the simulated device keeps its own 1 kHz clock). A generous
+    # watchdog keeps a busy test machine from tripping it early; the drill reads it from the heartbeat.
+    options = {**VIRTUAL, "lockstep": False, "device": DeviceConfig(watchdog_ms=40)}
+    (result,) = rig.run_selftest(options, only=["command_silence"])
+    assert result.limit_ms == 41.0  # the watchdog plus one status period
+    assert "WATCHDOG and zero current" in result.detail and "stays off until re-armed" in result.detail
+    assert 38.0 <= result.reaction_ms <= 41.0 + 25.0  # wall-clock: allow a busy machine's scheduling jitter
