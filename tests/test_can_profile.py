@@ -14,7 +14,7 @@ from protocol.handwheel.base import Fault
 def test_dbc_is_classic_can_with_11_bit_ids():
     db = cantools.database.load_file(str(pf.DBC_PATH), strict=True)
     ids = {m.frame_id for m in db.messages}
-    assert ids == {pf.COMMAND_ID, pf.STATUS_ID, pf.SYNC_ID, pf.HOST_HEARTBEAT_ID, pf.DEVICE_HEARTBEAT_ID}
+    assert ids == {pf.COMMAND_ID, pf.STATUS_ID, pf.HOST_HEARTBEAT_ID, pf.DEVICE_HEARTBEAT_ID}
     for m in db.messages:
         assert not m.is_extended_frame and m.frame_id < 0x800 and m.length <= 8
         used = sum(s.length for s in m.signals)

@@ -78,7 +78,6 @@ class CanHandwheel(Handwheel):
         self._status_check = pf.CounterCheck()
         self._counter = 0
         self._hb_counter = 0
-        self._sync_counter = 0
         self._steps = 0
         self._enable = False
         self._estop_request = False
@@ -291,14 +290,13 @@ class CanHandwheel(Handwheel):
         n = round(dt / self.period)
         if n < 1 or abs(n * self.period - dt) > 1e-9:
             raise ParameterError(f"the CAN device steps in whole periods of {self.period} s, not {dt!r} s")
+        every = round(pf.HEARTBEAT_PERIOD_S / self.period)
         for _ in range(n):
             self._steps += 1
-            if self._steps % round(pf.HEARTBEAT_PERIOD_S / self.period) == 0:
+            if self._steps % every == 0:
                 self._send_heartbeat()
-            self.bus.send(can.Message(arbitration_id=pf.SYNC_ID, data=pf.encode_sync(self._sync_counter),
-                                      is_extended_id=False))
-            self._sync_counter = (self._sync_counter + 1) & 0xFF
-            if not self.device.wait_steps(self._steps, timeout=2.0):
+            target = self.device.request_steps(1)
+            if not self.device.wait_steps(target, timeout=2.0):
                 self._on_bus_error(f"the simulated device stopped: {self.device.error!r}")
                 self._steps = self.device.steps_done
 

@@ -4,8 +4,9 @@
 period steps the wheel (eq. (1) with the attached hand), quantises the angle as the motor encoder
 does, applies its own torque limit, watchdog and fault latches, and returns the frames to send.
 `SimulatedDevice` runs it in its own thread on a bus, either free-running in real time (1 kHz,
-as the firmware does) or in lockstep, advancing one period per LockstepSync frame from the host
-so a simulated session over CAN is deterministic and runs at any speed.
+as the firmware does) or in lockstep, advancing one period per step the host requests (the
+in-process stand-in for a hardware sync line), so a simulated session over CAN is deterministic and
+runs at any speed.
 """
 
 from __future__ import annotations
@@ -226,8 +227,9 @@ class DeviceFirmware:
 class SimulatedDevice:
     """DeviceFirmware in its own thread on a python-can bus (normally the virtual one).
 
-    Lockstep: one period per LockstepSync frame; `steps_done` and `wait_steps` let the host
-    wait for the period to finish without polling. Real time: a 1 kHz sleep-paced loop. The
+    Lockstep: the host's `request_steps(n)` releases n periods; before each the device takes every
+    frame already on the bus, so commands sent before the request act in that period; `wait_steps`
+    lets the host wait for the period to finish without polling. Real time: a 1 kHz sleep-paced loop. The
     fault hooks (`mute_status`, `bus_off`, `firmware.press_estop`) serve the drills and tests.
     """
 
@@ -240,6 +242,7 @@ class SimulatedDevice:
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._muted = 0  # statuses still to withhold (-1: until unmuted)
+        self._target = 0  # lockstep: periods the host has released
         self._bus_off = False
         self.error: BaseException | None = None
 
@@ -306,14 +309,22 @@ class SimulatedDevice:
                 lambda: self.firmware.steps >= target or self._stop.is_set() or self.error is not None, timeout
             ) and self.firmware.steps >= target
 
+    def request_steps(self, n: int = 1) -> int:
+        """Lockstep: release n more periods; returns the step count to wait for."""
+        with self._cond:
+            self._target += n
+            self._cond.notify_all()
+            return self._target
+
     def _handle(self, msg: can.Message) -> None:
         if self._bus_off or msg.is_error_frame or msg.is_remote_frame or msg.is_extended_id:
             return
-        if msg.arbitration_id == pf.SYNC_ID:
-            if self.lockstep:
-                self._period()
-            return
         self.firmware.on_frame(msg.arbitration_id, bytes(msg.data))
+
+    def _drain(self) -> None:
+        recv = self.bus.recv
+        while (msg := recv(0.0)) is not None:
+            self._handle(msg)
 
     def _period(self) -> None:
         with self._cond:
@@ -327,19 +338,20 @@ class SimulatedDevice:
             self._cond.notify_all()
 
     def _run_lockstep(self) -> None:
-        recv = self.bus.recv
-        while not self._stop.is_set():
-            msg = recv(0.05)
-            if msg is not None:
-                self._handle(msg)
+        cond = self._cond
+        while True:
+            with cond:
+                cond.wait_for(lambda: self._stop.is_set() or self._target > self.firmware.steps)
+                if self._stop.is_set():
+                    return
+            self._drain()
+            self._period()
 
     def _run_realtime(self) -> None:
         period = self.firmware.config.period_s
         next_t = time.monotonic()
-        recv = self.bus.recv
         while not self._stop.is_set():
-            while (msg := recv(0.0)) is not None:
-                self._handle(msg)
+            self._drain()
             self._period()
             next_t += period
             delay = next_t - time.monotonic()

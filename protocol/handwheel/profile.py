@@ -22,7 +22,6 @@ PROFILE_VERSION = 1
 # Frame ids (11-bit). Lower id wins arbitration: the command outranks everything.
 COMMAND_ID = 0x010
 STATUS_ID = 0x011
-SYNC_ID = 0x080  # simulation only (lockstep), never on a real bus
 HOST_HEARTBEAT_ID = 0x7F0
 DEVICE_HEARTBEAT_ID = 0x7F1
 
@@ -142,11 +141,6 @@ class DeviceHeartbeat:
 
 
 @dataclass(frozen=True, slots=True)
-class Sync:
-    counter: int
-
-
-@dataclass(frozen=True, slots=True)
 class Rejected:
     """A frame that failed its checks: `reason` is one of REJECT_REASONS."""
 
@@ -156,7 +150,7 @@ class Rejected:
 
 
 REJECT_REASONS = ("wrong_length", "bad_checksum", "out_of_range", "repeated_counter", "counter_jump")
-Frame = Command | Status | HostHeartbeat | DeviceHeartbeat | Sync
+Frame = Command | Status | HostHeartbeat | DeviceHeartbeat
 
 
 def _encode(frame_id: int, signals: dict, scaling: bool = True, strict: bool = True) -> bytes:
@@ -242,10 +236,6 @@ def encode_device_heartbeat(hb: DeviceHeartbeat) -> bytes:
     )
 
 
-def encode_sync(counter: int) -> bytes:
-    return bytes((counter & 0xFF,))
-
-
 @functools.cache
 def _raw_bounds(frame_id: int) -> tuple[tuple[str, int, int], ...]:
     """Each signal's accepted raw range (from the DBC's physical range; reserved bits: 0..0)."""
@@ -281,7 +271,7 @@ def decode(frame_id: int, data: bytes) -> Frame | Rejected | None:
     if len(data) != msg.length:
         return Rejected(frame_id, "wrong_length", f"{len(data)} bytes, expected {msg.length}")
     data = bytes(data)
-    if frame_id != SYNC_ID and data[-1] != checksum(frame_id, data[:-1]):
+    if data[-1] != checksum(frame_id, data[:-1]):
         return Rejected(frame_id, "bad_checksum")
     raw = msg.decode(data, decode_choices=False, scaling=False)
     problem = _in_range(frame_id, raw)
@@ -299,12 +289,10 @@ def decode(frame_id: int, data: bytes) -> Frame | Rejected | None:
         )
     if frame_id == HOST_HEARTBEAT_ID:
         return HostHeartbeat(state=raw["HostState"], counter=raw["Counter"], version=raw["ProfileVersion"])
-    if frame_id == DEVICE_HEARTBEAT_ID:
-        return DeviceHeartbeat(
-            state=raw["DeviceState"], counter=raw["Counter"], watchdog_ms=raw["WatchdogMs"],
-            torque_limit=raw["TorqueLimit"] * TORQUE_LSB, version=raw["ProfileVersion"],
-        )
-    return Sync(counter=raw["SyncCounter"])
+    return DeviceHeartbeat(
+        state=raw["DeviceState"], counter=raw["Counter"], watchdog_ms=raw["WatchdogMs"],
+        torque_limit=raw["TorqueLimit"] * TORQUE_LSB, version=raw["ProfileVersion"],
+    )
 
 
 class CounterCheck:
@@ -351,7 +339,7 @@ def frame_bits_worst_case(dlc: int, extended: bool = False) -> int:
 
 
 def profile_rates(loop_hz: float = 1.0 / PERIOD_S) -> dict[int, float]:
-    """Frame rates [Hz] of a running rig, by frame id (LockstepSync is simulation only)."""
+    """Frame rates [Hz] of a running rig, by frame id."""
     return {
         COMMAND_ID: loop_hz,
         STATUS_ID: loop_hz,
