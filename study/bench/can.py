@@ -19,17 +19,19 @@ import uuid
 PERIOD = 0.001
 
 
-def _p99(values: list[float]) -> float:
+def _percentiles(values: list[float]) -> tuple[float, float]:
+    """(p50, p99) in microseconds."""
     import numpy as np
 
-    return float(np.percentile(values, 99))
+    p50, p99 = np.percentile(values, [50, 99])
+    return float(p50) * 1e6, float(p99) * 1e6
 
 
 def _hand(t: float, theta: float, omega: float) -> float:
     return 3.0 * (0.5 * math.sin(math.pi * t) - theta) - 0.1 * omega
 
 
-def _can_tick_p99_us(n: int) -> float:
+def _can_tick_us(n: int) -> tuple[float, float]:
     from protocol.handwheel.can import CanHandwheel
 
     hw = CanHandwheel({"interface": "virtual"})
@@ -47,10 +49,10 @@ def _can_tick_p99_us(n: int) -> float:
             times.append(clock() - start)
     finally:
         hw.close()
-    return _p99(times[200:]) * 1e6
+    return _percentiles(times[200:])
 
 
-def _bare_round_trip_p99_us(n: int) -> float:
+def _bare_round_trip_us(n: int) -> tuple[float, float]:
     import can
 
     channel = f"bench-{uuid.uuid4().hex[:8]}"
@@ -80,7 +82,7 @@ def _bare_round_trip_p99_us(n: int) -> float:
         thread.join(1.0)
         host.shutdown()
         echo.shutdown()
-    return _p99(times[200:]) * 1e6
+    return _percentiles(times[200:])
 
 
 def run(quick: bool) -> dict:
@@ -89,15 +91,20 @@ def run(quick: bool) -> dict:
     repeats, n = (1, 500) if quick else (3, 2000)
     ticks, bare = [], []
     for _ in range(repeats):
-        bare.append(_bare_round_trip_p99_us(n))
-        ticks.append(_can_tick_p99_us(n))
-    tick, base = statistics.median(ticks), statistics.median(bare)
+        bare.append(_bare_round_trip_us(n))
+        ticks.append(_can_tick_us(n))
+    tick = statistics.median(p99 for _, p99 in ticks)
+    tick_p50 = statistics.median(p50 for p50, _ in ticks)
+    base = statistics.median(p99 for _, p99 in bare)
+    base_p50 = statistics.median(p50 for p50, _ in bare)
     load = pf.bus_load_percent(1_000_000)
     one_frame = pf.bus_load_percent(1_000_000, {pf.STATUS_ID: 1000.0})
     return {
         "can_tick_us_p99": {
             "median": round(tick, 1), "unit": "us", "target": "< 1000 (one period at 1 kHz)", "repeats": repeats,
-            "baseline": {"name": "bare virtual-bus round trip to an echo thread", "median": round(base, 1)},
+            "p50": round(tick_p50, 1),
+            "baseline": {"name": "bare virtual-bus round trip to an echo thread (p99)", "median": round(base, 1),
+                         "p50": round(base_p50, 1)},
             "ratio": round(tick / base, 2),
         },
         "bus_load_percent": {
