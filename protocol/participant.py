@@ -43,6 +43,8 @@ class HandPlan(NamedTuple):
     predictable: bool = False  # a periodic target on the screen: the driver anticipates it (no lag)
 
 
+OFF, PUSH = HandMode.OFF, HandMode.PUSH
+
 # A trial plan: time since the trial started [s] -> what the hand should do then.
 Plan = Callable[[float], HandPlan]
 
@@ -105,25 +107,31 @@ class HandModel:
         self.dt = dt
         n = int(math.ceil(duration_s / dt)) + 2
         self._tremor = tremor(seed, n, dt, params.tremor_rms, (params.tremor_low_hz, params.tremor_high_hz)).tolist()
+        self._last = len(self._tremor) - 1
         self._t0: float | None = None
+        p = params  # the arm's constants as plain attributes: this runs every tick
+        self._delay, self._damping = p.reaction_delay_s, p.arm_damping
+        self._track = (p.arm_stiffness, p.max_torque)
+        self._push = (p.push_stiffness, p.push_torque)
 
     def __call__(self, t: float, theta: float, omega: float) -> float:
         if self._t0 is None:
             self._t0 = t
         elapsed = t - self._t0
-        p = self.params
-        mode, target, predictable = self.plan(max(elapsed - p.reaction_delay_s, 0.0))
+        delayed = elapsed - self._delay
+        mode, target, predictable = self.plan(delayed if delayed > 0.0 else 0.0)
         if predictable:  # pursuit of a periodic target: the delay is anticipated away
             mode, target, predictable = self.plan(elapsed)
-        if mode is HandMode.OFF:
+        if mode is OFF:
             return 0.0
-        i = min(int(round(elapsed / self.dt)), len(self._tremor) - 1)
-        if mode is HandMode.PUSH:
-            stiffness, cap = p.push_stiffness, p.push_torque
-        else:
-            stiffness, cap = p.arm_stiffness, p.max_torque
-        pull = stiffness * (target - theta) - p.arm_damping * omega
-        return max(-cap, min(cap, pull)) + self._tremor[i]
+        i = int(elapsed / self.dt + 0.5)
+        stiffness, cap = self._push if mode is PUSH else self._track
+        pull = stiffness * (target - theta) - self._damping * omega
+        if pull > cap:
+            pull = cap
+        elif pull < -cap:
+            pull = -cap
+        return pull + self._tremor[i if i < self._last else self._last]
 
 
 # ----------------------------------------------------------------------------- the rater

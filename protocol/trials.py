@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import numpy as np
 
@@ -90,11 +91,11 @@ class ReturnTrial(Trial):
     hold_s: float = 1.0
     record_s: float = 4.0
 
-    @property
+    @cached_property
     def ramp_s(self) -> float:
         return abs(self.angle) / self.ramp_speed
 
-    @property
+    @cached_property
     def release_t(self) -> float:
         """Trial time of the let-go cue [s]."""
         return self.ramp_s + self.hold_s
@@ -177,7 +178,7 @@ class LockTrial(Trial):
     beyond: float = 5 * DEG  # how far past the lock the participant intends to push [rad]
     hold_s: float = 1.0
 
-    @property
+    @cached_property
     def approach_s(self) -> float:
         return (self.lock_angle + self.beyond) / self.ramp_speed
 
