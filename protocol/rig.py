@@ -16,6 +16,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
+from protocol.handwheel import profile as pf
 from protocol.handwheel.base import Fault, HandwheelState
 from protocol.handwheel.can import CanHandwheel
 from protocol.handwheel.canbus import resolve_bus_config
@@ -67,6 +68,10 @@ class _Rig:
         self.hw.connect()
         self._next = time.monotonic()
         self.state: HandwheelState | None = self.hw.read()
+        if not self.hw.lockstep:  # a device's heartbeat (watchdog period, torque limit) comes every 100 ms
+            deadline = time.monotonic() + 3 * pf.HEARTBEAT_PERIOD_S
+            while self.hw.device_heartbeat is None and time.monotonic() < deadline:
+                self.tick(0.0)
 
     def tick(self, tau: float) -> HandwheelState | None:
         hw = self.hw
@@ -98,6 +103,9 @@ def _zero_current(state: HandwheelState | None) -> bool:
 def _device_drill(rig: _Rig, name: str, flag: Fault, inject: Callable[[_Rig], None], *,
                   limit_ms: float, latched: bool, tolerate: Callable[[_Rig], str] | None = None) -> DrillResult:
     """Arm, run steadily, inject, and time the first status with `flag` and zero current."""
+    if math.isnan(limit_ms):
+        return DrillResult(name, False, math.nan, limit_ms, "device",
+                           "the device sent no heartbeat, so its watchdog time is unknown")
     tau = DRILL_TORQUE_NM if rig.virtual else 0.0
     rig.hw.arm()
     for _ in range(SETTLE_TICKS):
@@ -132,8 +140,18 @@ def _watchdog_ms(rig: _Rig) -> float:
     """The device's watchdog time as its heartbeat reports it, plus one status period on a
     free-running device (the host sees the reaction in the next status, up to a period later)."""
     hb = rig.hw.device_heartbeat
-    watchdog = float(hb.watchdog_ms) if hb is not None else float(rig.hw.device_config.watchdog_ms)
+    if hb is not None:
+        watchdog = float(hb.watchdog_ms)
+    elif rig.virtual:
+        watchdog = float(rig.hw.device_config.watchdog_ms)  # the simulated device's own setting
+    else:
+        return math.nan  # a device that sends no heartbeat fails every device-side drill
     return watchdog if rig.hw.lockstep else watchdog + rig.period * 1e3
+
+
+def _periods(rig: _Rig, watchdog_ms: float) -> int:
+    """Whole periods in the watchdog time (any number will do when it is unknown: the drill fails)."""
+    return math.ceil(watchdog_ms * 1e-3 / rig.period) if math.isfinite(watchdog_ms) else 1
 
 
 def drill_command_silence(rig: _Rig) -> DrillResult:
@@ -146,7 +164,7 @@ def drill_command_silence(rig: _Rig) -> DrillResult:
 def drill_dropped_frames(rig: _Rig) -> DrillResult:
     """One dropped command is tolerated; a run of drops longer than the watchdog trips it."""
     wd = _watchdog_ms(rig)
-    periods = math.ceil(wd * 1e-3 / rig.period)
+    periods = _periods(rig, wd)
 
     def single_drop_tolerated(r: _Rig) -> str:
         r.hw.faults.drop = 1
@@ -166,7 +184,7 @@ def drill_dropped_frames(rig: _Rig) -> DrillResult:
 
 def drill_delayed_frames(rig: _Rig) -> DrillResult:
     wd = _watchdog_ms(rig)
-    periods = math.ceil(wd * 1e-3 / rig.period)
+    periods = _periods(rig, wd)
 
     def inject(r: _Rig) -> None:
         r.hw.faults.delay = periods + 5  # held back, then released in one late burst

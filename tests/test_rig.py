@@ -1,6 +1,7 @@
 """The rig check and the fault drills on the virtual bus (lockstep: deterministic reaction times)."""
 
 import json
+import math
 
 import pytest
 
@@ -123,3 +124,13 @@ def test_device_drills_on_a_free_running_device():
     assert result.limit_ms == 41.0  # the watchdog plus one status period
     assert "WATCHDOG and zero current" in result.detail and "stays off until re-armed" in result.detail
     assert 38.0 <= result.reaction_ms <= 41.0 + 25.0  # wall-clock: allow a busy machine's scheduling jitter
+
+
+def test_a_real_device_without_heartbeat_fails_the_device_drills():
+    from types import SimpleNamespace
+
+    fake = SimpleNamespace(hw=SimpleNamespace(device_heartbeat=None, lockstep=False), virtual=False, period=0.001)
+    assert math.isnan(rig._watchdog_ms(fake))
+    result = rig.drill_command_silence(fake)  # refused before anything is sent
+    assert not result.passed and "no heartbeat" in result.detail
+    assert rig._periods(fake, math.nan) == 1
