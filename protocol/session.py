@@ -24,6 +24,7 @@ rest at centre, simulated clock), which is what `study replay --check` verifies.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -250,12 +251,20 @@ class SessionRunner:
         self.paths = self.study.session(request.subject, request.session)
         self.simulated_participant = request.participant == "simulated"
         self.journal = None
+        self._journal_lock = threading.Lock()
         self.driver = None
         self.realtime = False
 
     # ------------------------------------------------------------------ journal helpers
     def log(self, event: str, **fields: Any) -> dict:
-        return self.journal.append({"event": event, **fields})
+        with self._journal_lock:  # the CAN driver reports from its receive thread too
+            return self.journal.append({"event": event, **fields})
+
+    def _driver_event(self, event: dict) -> None:
+        """A driver's own report (rejected frames, bus errors, a refused arm) into the session journal."""
+        if self.journal is not None:
+            fields = {k: v for k, v in event.items() if k != "event"}
+            self.data(str(event.get("event", "driver_event")), **fields)
 
     def data(self, event: str, **fields: Any) -> dict:
         """A data event, marked simulated when the wheel or the participant is."""
@@ -287,9 +296,9 @@ class SessionRunner:
                 plan, done = self._resume()
             return self._run_conditions(plan, done)
         finally:
+            self.driver.close()  # zero torque, disarm, release the bus (a CAN driver journals its counters)
             if self.journal is not None:
                 self.journal.close()
-            self.driver.close()
 
     def _open_driver(self):
         from protocol.handwheel.registry import open_driver
@@ -301,6 +310,7 @@ class SessionRunner:
             from protocol.handwheel.canbus import free_log_path
 
             options.setdefault("log_path", free_log_path(self.paths.can_log_file(self.request.can_log_format)))
+            options.setdefault("journal", self._driver_event)
         return open_driver(self.request.handwheel, options)
 
     def _start(self) -> tuple[Plan, dict]:

@@ -253,3 +253,23 @@ def test_a_trial_failing_three_times_on_a_simulated_wheel_is_left_failed(tmp_pat
     assert [x for x in ended if x[0] == second][:3] == [(second, n, "failed") for n in (1, 2, 3)]
     assert "failed 3 times; it is left failed" in console.transcript
     assert len(ended) == 3 * 3 + 2  # the session went on
+
+
+def test_a_session_over_the_virtual_can_bus_logs_its_frames_and_replays(tmp_path):
+    import can
+
+    from protocol.replay import check_session
+    from test_session_support import MINI_TRIALS
+
+    code, _ = run(tmp_path / "study", write_config(tmp_path, MINI_TRIALS), handwheel="can",
+                  driver_options={"interface": "virtual"})
+    assert code == 0
+    ses = tmp_path / "study" / "sub-01" / "ses-01"
+    check_exactly_once(tmp_path / "study", n_trials=3)
+    evs = events(tmp_path / "study")
+    assert evs[0]["driver"] == "can" and evs[0]["simulated_handwheel"] is True
+    assert any(e["event"] == "can_closed" for e in evs)  # the driver's own report reached the journal
+    log = ses / "can" / "sub-01_ses-01_can.blf"
+    frames = sum(1 for _ in can.LogReader(str(log)))
+    assert frames > 1000
+    assert check_session(ses, echo=lambda s: None) is None  # the law torque follows from the recorded motion
