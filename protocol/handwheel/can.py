@@ -437,9 +437,7 @@ def open_can(options: Mapping[str, Any]) -> CanHandwheel:
     unknown = sorted(set(opts) - _OPTION_KEYS)
     if unknown:
         raise ParameterError(f"the can handwheel has no option {unknown[0]!r}; known: {', '.join(sorted(_OPTION_KEYS))}")
-    bus = {k: opts.pop(k) for k in ("interface", "channel", "bitrate", "config") if opts.get(k) is not None}
-    for k in ("interface", "channel", "bitrate", "config"):
-        opts.pop(k, None)
+    bus = {k: v for k in ("interface", "channel", "bitrate", "config") if (v := opts.pop(k, None)) is not None}
     device = opts.pop("device", None) or DeviceConfig()
     params = opts.pop("params", None)
     dt = opts.pop("dt", None)
