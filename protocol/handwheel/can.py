@@ -53,7 +53,7 @@ class CanHandwheel(Handwheel):
         self.bus_config = canbus.resolve_bus_config(dict(bus_options or {}))
         virtual = self.bus_config["interface"] == "virtual"
         if lockstep and not virtual:
-            raise ParameterError("lockstep needs the simulated device: use --can-interface virtual")
+            raise ParameterError("lockstep needs the simulated device: use --can-interface virtual.")
         self.simulated = virtual
         self.lockstep = virtual if lockstep is None else bool(lockstep)
         self.device_config = device or DeviceConfig()
