@@ -63,7 +63,7 @@ class RunRequest:
 
 
 @dataclass
-class Plan:
+class SessionPlan:
     """A session's fixed choices, from its `session_started` event."""
 
     order: list[str]
@@ -313,7 +313,7 @@ class SessionRunner:
             options.setdefault("journal", self._driver_event)
         return open_driver(self.request.handwheel, options)
 
-    def _start(self) -> tuple[Plan, dict]:
+    def _start(self) -> tuple[SessionPlan, dict]:
         from protocol import schedule
         from study import provenance
         from study.journal import Journal
@@ -326,7 +326,7 @@ class SessionRunner:
                                      order=self.request.order, reason=self.request.order_reason)
         codes = schedule.condition_codes(list(cfg.conditions.ids), list(cfg.conditions.codes), assignment.seed,
                                          cfg.conditions.code_assignment)
-        plan = Plan(list(assignment.order), codes, int(assignment.seed), getattr(assignment, "slot", None))
+        plan = SessionPlan(list(assignment.order), codes, int(assignment.seed), getattr(assignment, "slot", None))
         info = provenance.collect(cfg, self.driver.settings(), simulated_handwheel=bool(self.driver.simulated),
                                   simulated_participant=self.simulated_participant, session_seed=plan.seed)
         info.update(self._session_fields(plan, "interrupted"))
@@ -342,7 +342,7 @@ class SessionRunner:
                          f"{' '.join(plan.codes[c] for c in plan.order)} (codes as shown to the subject).")
         return plan, {"trials": {}, "attempts": {}, "ratings": {}, "summaries": {}}
 
-    def _session_fields(self, plan: Plan, status: str) -> dict:
+    def _session_fields(self, plan: SessionPlan, status: str) -> dict:
         return {
             "participant_id": self.paths.subject,
             "session": self.paths.session,
@@ -358,7 +358,7 @@ class SessionRunner:
             "pilot": self.config.study.pilot,
         }
 
-    def _resume(self) -> tuple[Plan, dict]:
+    def _resume(self) -> tuple[SessionPlan, dict]:
         from study.journal import Journal, read_journal
 
         state = read_journal(self.paths.journal)
@@ -383,14 +383,14 @@ class SessionRunner:
         self.journal = Journal.open_for_resume(self.paths.journal)
         events = read_journal(self.paths.journal).events
         done = progress(events)
-        plan = Plan(list(started["order"]), dict(started["codes"]), int(started["seed"]), started.get("slot"))
+        plan = SessionPlan(list(started["order"]), dict(started["codes"]), int(started["seed"]), started.get("slot"))
         self.data("session_resumed", from_seq=state.last_seq, config_sha256=self.config.sha256,
                   truncated_tail=state.truncated_tail, bad_lines=state.bad_lines)
         n_done = sum(len(v) for v in done["trials"].values())
         self.console.say(f"{self.paths.subject} {self.paths.session}: resuming after {n_done} finished trials.")
         return plan, done
 
-    def _run_conditions(self, plan: Plan, done: dict) -> int:
+    def _run_conditions(self, plan: SessionPlan, done: dict) -> int:
         from protocol.loop import zero_torque_on_exit
         from study.store import ensure_dir
 
@@ -566,7 +566,7 @@ class SessionRunner:
                 self.data("resume", reason=f"operator re-armed after: {reason}")
                 return
 
-    def _ratings(self, plan: Plan, condition: str, code: str, given: dict, summaries: list) -> None:
+    def _ratings(self, plan: SessionPlan, condition: str, code: str, given: dict, summaries: list) -> None:
         setup = self.setup
         if all(f.id in given for f in setup.factors):
             return
@@ -600,7 +600,7 @@ class SessionRunner:
     def _quiet(self, text: str) -> None:
         """The simulated rater's prompt text is not echoed."""
 
-    def _finish(self, plan: Plan, status: str, reason: str = "") -> None:
+    def _finish(self, plan: SessionPlan, status: str, reason: str = "") -> None:
         """Close the ledger slot first, then journal the end: a crash in between only leaves a resumable session."""
         from protocol import schedule
 

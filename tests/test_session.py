@@ -273,3 +273,20 @@ def test_a_session_over_the_virtual_can_bus_logs_its_frames_and_replays(tmp_path
     frames = sum(1 for _ in can.LogReader(str(log)))
     assert frames > 1000
     assert check_session(ses, echo=lambda s: None) is None  # the law torque follows from the recorded motion
+
+
+def test_an_order_override_is_run_and_recorded_with_its_reason(tmp_path):
+    from test_session_support import MINI_TRIALS
+
+    order = ["current_based", "spring", "torque_map"]
+    code, _ = run(tmp_path / "study", write_config(tmp_path, MINI_TRIALS), order=order,
+                  order_reason="sub-01 could only stay 20 minutes")
+    assert code == 0
+    evs = events(tmp_path / "study")
+    assert evs[0]["order"] == order
+    override = [e for e in evs if e["event"] == "order_override"]
+    assert override and override[0]["reason"] == "sub-01 could only stay 20 minutes"
+    started = [e["condition"] for e in evs if e["event"] == "trial_started"]
+    assert started == [c for c in order for _ in range(3)]
+    ledger = [json.loads(x) for x in (tmp_path / "study" / "counterbalance_ledger.jsonl").read_text().splitlines()]
+    assert any(e.get("override_reason") == "sub-01 could only stay 20 minutes" for e in ledger)
