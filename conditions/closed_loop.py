@@ -10,7 +10,7 @@ apply for that (what the driver feels); otherwise eq. (1) moves the wheel. Deter
 clock, no global state; the same inputs give bit-identical arrays.
 
 Two implementations of the same tick: the pure-Python reference below, and a numba-compiled
-kernel (`conditions/kernel.py`) that gives bit-identical arrays about 100 times faster; `simulate`
+kernel (`conditions/kernel.py`) that gives bit-identical arrays about 50 times faster; `simulate`
 uses the kernel when numba is importable and the inputs are ones it knows (a registered law, a
 motion, hands off, a `HoldingHand` or a time-only hand with `sample`), else the reference.
 """
@@ -151,7 +151,7 @@ def simulate(
         th_path, om_path = _motion_arrays(motion, t)
         theta0, omega0 = th_path[0], om_path[0]
     elif hand is not None and getattr(hand, "sample", None) is not None:
-        hand_table = np.asarray(hand.sample(t[:n]), dtype=float).reshape(n)
+        hand_table = np.broadcast_to(np.asarray(hand.sample(t[:n]), dtype=float), (n,)).copy()
     arrays = None if kernel == "python" else _kernel_arrays(
         law, params, n, kernel == "numba", th_path, om_path, hand, hand_table, float(theta0), float(omega0))
     if arrays is None:

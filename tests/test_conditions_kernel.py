@@ -5,13 +5,16 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from conditions import kernel
 from conditions.closed_loop import HoldingHand, TabulatedHand, simulate
 from conditions.errors import ParameterError
 from conditions.laws import LAWS, LawInput, make_law
 from conditions.motions import RampHold, Sine, Triangle
-from conditions.params import MotorParams, PlantParams, SensorParams, VehicleParams
+from conditions.handwheel import HandwheelParams
+from conditions.params import MotorParams, PlantParams, RoadwheelParams, SensorParams, VehicleParams
 from conditions.walls import WallParams
 
 pytestmark = pytest.mark.skipif(not kernel.available(), reason="numba is not installed")
@@ -115,6 +118,39 @@ LAW_OPTIONS = [
 def test_every_law_option_and_speed_matches_the_reference(law_id, options, speed_kmh):
     p = DEFAULT.replace(vehicle=VehicleParams(speed_kmh=speed_kmh), motor=MotorParams(kt_at_motor=speed_kmh > 100))
     assert_bit_identical(make_law(law_id, options), p, duration=1.0, motion=Sine(math.radians(100), 1.0))
+
+
+def test_a_saturated_roadwheel_actuator_matches_the_reference():
+    p = DEFAULT.replace(roadwheel=RoadwheelParams(torque_limit=1.0))
+    r = assert_bit_identical(make_law("current_based"), p, duration=1.0, motion=Sine(math.radians(90), 1.0))
+    assert np.abs(r.tau_rw_motor).max() == 1.0 and np.count_nonzero(np.abs(r.tau_rw_motor) == 1.0) > 100
+
+
+def _plant(draw_values):
+    hw_c, hw_s, rw_c, rw_s, kp, kd, limit, ratio, speed, contact, noise, seed = draw_values
+    return PlantParams(
+        handwheel=HandwheelParams(coulomb=hw_c, stiction=hw_c + hw_s),
+        roadwheel=RoadwheelParams(coulomb=rw_c, stiction=rw_c + rw_s, kp=kp, kd=kd, torque_limit=limit,
+                                  steering_ratio=ratio),
+        vehicle=VehicleParams(speed_kmh=speed, tyre_contact=contact),
+        sensor=SensorParams(noise_a=noise, seed=seed),
+    )
+
+
+PLANTS = st.tuples(
+    st.floats(0.0, 0.3), st.floats(0.0, 0.2), st.floats(0.0, 0.6), st.floats(0.0, 0.2),
+    st.floats(0.0, 200.0), st.floats(0.0, 3.0), st.floats(0.5, 40.0), st.floats(8.0, 24.0),
+    st.floats(0.0, 250.0), st.booleans(), st.floats(0.0, 0.5), st.integers(0, 2**32),
+).map(_plant)
+
+
+@settings(max_examples=40, deadline=None, derandomize=True)
+@given(plant=PLANTS, law_id=st.sampled_from(sorted(LAWS)), amplitude=st.floats(0.05, 2.4),
+       frequency=st.floats(0.1, 3.0), hands_off=st.booleans())
+def test_any_plant_and_drive_matches_the_reference(plant, law_id, amplitude, frequency, hands_off):
+    """Friction, PD gains, the actuator's saturation, ratio, speed, contact and noise, drawn at random."""
+    drive = {"theta0": amplitude, "omega0": frequency} if hands_off else {"motion": Sine(amplitude, frequency)}
+    assert_bit_identical(with_walls(law_id), plant, duration=0.4, **drive)
 
 
 def test_motions_without_sample_and_a_hold_match_the_reference():
