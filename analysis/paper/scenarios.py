@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from conditions import metrics
-from conditions.closed_loop import SimResult, simulate
+from conditions.closed_loop import HoldingHand, SimResult, simulate
 from conditions.laws import make_law
 from conditions.motions import Sine, Triangle
 from conditions.params import PlantParams
@@ -105,10 +105,7 @@ def release(plant: PlantParams) -> dict[str, Run]:
     runs = {}
     for key, kfc in (("without_tfc", 0.0), ("with_tfc", 0.02)):
         law = make_law("current_based", {"kfc": kfc})
-
-        def hand(t: float, theta: float, omega: float) -> float:
-            return 100.0 * (RELEASE_ANGLE - theta) - 2.0 * omega if t < HOLD_S else 0.0
-
+        hand = HoldingHand(RELEASE_ANGLE, 100.0, 2.0, until=HOLD_S)
         result = simulate(law, plant, duration=HOLD_S + RELEASE_S, hand=hand, theta0=RELEASE_ANGLE)
         start = int(round(HOLD_S / plant.dt))
         motion = f"held at {RELEASE_ANGLE / DEG:.0f} deg for {HOLD_S:g} s, released hands-off for {RELEASE_S:g} s"
