@@ -5,6 +5,8 @@ from __future__ import annotations
 import io
 import math
 import os
+import termios
+import threading
 import time
 
 from protocol.console import Console, LiveConsole, open_console
@@ -74,8 +76,17 @@ def test_live_keys_are_read_from_the_terminal_one_at_a_time():
                 key = live.poll_key()
                 time.sleep(0.01)
             assert key == "pause"
-            os.write(master, b"sub-03 felt fine\n")
+
+            def operator_types_when_prompted() -> None:  # the line is typed once the prompt is in line mode
+                deadline = time.monotonic() + 5
+                while not termios.tcgetattr(slave)[3] & termios.ICANON and time.monotonic() < deadline:
+                    time.sleep(0.005)
+                os.write(master, b"sub-03 felt fine\n")
+
+            typist = threading.Thread(target=operator_types_when_prompted, daemon=True)
+            typist.start()
             assert live.ask("reason: ") == "sub-03 felt fine"
+            typist.join()
     finally:
         inp.close()
         os.close(master)

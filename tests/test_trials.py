@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from protocol.participant import HandMode
-from protocol.trials import ReturnTrial, SweepTrial, build_trials, free_return_measures, wall_measures
+from protocol.trials import SweepTrial, build_trials, free_return_measures, wall_measures
 
 DEG = math.pi / 180
 TRIALS = {
