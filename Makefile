@@ -13,7 +13,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/study paper --out data/paper
+	$(BIN)/study demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
