@@ -102,6 +102,7 @@ def demo_mapping(seed: int | None = None) -> dict[str, Any]:
 
 def run(args: argparse.Namespace) -> int:
     import time
+    import tomllib
     from pathlib import Path
 
     from concurrent.futures import ProcessPoolExecutor
@@ -119,7 +120,7 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     config_file = out / "study.toml"
     text = toml_dumps(demo_mapping(args.seed))
-    config_from_mapping(__import__("tomllib").loads(text), label="study.toml")  # validate before writing
+    config_from_mapping(tomllib.loads(text), label="study.toml")  # validate before writing
     if config_file.exists() and config_file.read_text(encoding="utf-8") != text:
         raise StudyError(f"{out} holds a demo with another configuration; choose a new --out folder")
     ensure_dir(out)
