@@ -287,6 +287,9 @@ class SessionRunner:
         if self.simulated_participant and not self.driver.simulated:
             self.driver.close()
             raise StudyError("--participant simulated needs a simulated handwheel: a real wheel is held by a person")
+        if self.realtime and self.request.speed != 1.0:
+            self.driver.close()
+            raise StudyError("--speed only paces a simulated handwheel stepped in lockstep; this one runs in real time")
         try:
             init_study(self.study.dir, name=self.config.study.name, description=self.config.study.description,
                        pilot=self.config.study.pilot, simulated=self.simulated)
