@@ -39,6 +39,7 @@ class LiveStatus:
     theta_deg: float = 0.0
     torque_nm: float = 0.0
     target_deg: float = math.nan
+    span_deg: float = 135.0  # the gauge's half-width: a little past the lock
     state: str = "idle"
     messages: list[str] = field(default_factory=list)
 
@@ -135,7 +136,7 @@ class LiveConsole(Console):
         from rich.live import Live
 
         self._rich = RichConsole(file=self.out)
-        self._live = Live(get_renderable=self.render, console=self._rich, refresh_per_second=10, transient=False)
+        self._live = Live(get_renderable=self.render, console=self._rich, refresh_per_second=20, transient=False)
         self._reading = threading.Event()
         self._stop = threading.Event()
         self._saved_tty = None
@@ -220,6 +221,7 @@ class LiveConsole(Console):
         grid.add_row("trial", f"{s.trial_index}/{s.trial_count}  {s.trial}  [{s.state}]")
         grid.add_row("read to subject", s.instruction)
         grid.add_row("cue", f"[reverse] {s.cue} [/reverse]" if s.cue else "")
+        grid.add_row("wheel", gauge(s.theta_deg, s.target_deg, s.span_deg))
         grid.add_row("angle", f"{s.theta_deg:+7.1f} deg")
         grid.add_row("target", "" if s.target_deg != s.target_deg else f"{s.target_deg:+7.1f} deg")
         grid.add_row("torque", f"{s.torque_nm:+6.2f} N*m")
@@ -227,6 +229,26 @@ class LiveConsole(Console):
         for line in s.messages[-3:]:
             grid.add_row("", line)
         return Panel(grid, title="steering-feel study", subtitle="e e-stop | p pause | s skip | a abort")
+
+
+def gauge(theta_deg: float, target_deg: float, span_deg: float = 135.0, width: int = 55) -> str:
+    """The wheel (o) and the target (T) on a line from left lock to right lock, centre '|'.
+
+    A left turn is a positive angle and is drawn to the left, as the subject sees the wheel turn.
+    """
+    cells = [" "] * width
+    half = width // 2
+
+    def col(angle: float) -> int:
+        x = half - round(angle / span_deg * half)
+        return min(max(x, 0), width - 1)
+
+    cells[half] = "|"
+    if target_deg == target_deg:
+        cells[col(target_deg)] = "T"
+    if theta_deg == theta_deg:
+        cells[col(theta_deg)] = "o" if cells[col(theta_deg)] != "T" else "@"
+    return "[" + "".join(cells) + "]"
 
 
 def open_console(out: TextIO | None = None, inp: TextIO | None = None) -> Console:

@@ -400,6 +400,7 @@ class SessionRunner:
         total = len(plan.order) * len(self.setup.trials)
         index = 0
         self.console.status.subject, self.console.status.session = self.paths.subject, self.paths.session
+        self.console.status.span_deg = self.config.lock_angle_deg + 15.0
         try:
             with zero_torque_on_exit(self.driver):
                 if self.request.handwheel == "can":

@@ -38,6 +38,16 @@ def test_keys_map_to_actions_and_unknown_keys_are_ignored():
     assert [console.poll_key() for _ in range(5)] == ["estop", "pause", "skip", "abort", None]
 
 
+def test_the_gauge_draws_left_turns_on_the_left_and_marks_the_target():
+    from protocol.console import gauge
+
+    # 11 cells, centre at 5, 135 deg per 5 cells: +54 deg (left) is 2 cells left, -135 deg the right end
+    assert gauge(54.0, -135.0, span_deg=135.0, width=11) == "[   o |    T]"
+    assert gauge(0.0, 0.0, width=5) == "[  @  ]"
+    assert gauge(float("nan"), float("nan"), width=5) == "[  |  ]"
+    assert gauge(500.0, float("nan"), width=5) == "[o |  ]"  # clipped at the edge
+
+
 def test_open_console_without_a_terminal_is_plain():
     assert type(open_console(io.StringIO(), io.StringIO())) is Console
 
