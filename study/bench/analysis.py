@@ -1,8 +1,8 @@
 """`analyze_demo_s`: the whole `study analyze` of a demo-sized study, imports included, as a subprocess.
 
-The study folder is a simulated one of the demo's shape (6 subjects x 3 conditions, returns from
-both sides, both locks, sweeps at 0.1, 0.5 and 2 Hz) written by `analysis.synthetic`. The
-baseline is the bare import of the libraries the analysis cannot do without, in the same run.
+The study folder is the demo study itself: `study demo` runs once first (not timed), then its
+folder is analysed again into a fresh output folder on every repeat. The baseline is the bare
+import of the libraries the analysis cannot do without, in the same run.
 """
 
 from __future__ import annotations
@@ -24,17 +24,15 @@ def _seconds(argv: list[str]) -> float:
 
 
 def run(quick: bool) -> dict:
-    from analysis.synthetic import make_study
-
     repeats = 1 if quick else 3
     with tempfile.TemporaryDirectory(prefix="bench-analysis-") as tmp:
-        study = make_study(Path(tmp) / "demo", subjects=6, seed=0, sweep_hz=(0.1, 0.5, 2.0))
-        analyse = [sys.executable, "-m", "study", "analyze", str(study.dir), "--out", str(Path(tmp) / "out")]
+        study = Path(tmp) / "demo"
+        subprocess.run([sys.executable, "-m", "study", "demo", "--out", str(study)], check=True, capture_output=True)
         baseline = [sys.executable, "-c", BASELINE]
         times, base = [], []
-        for _ in range(repeats):
+        for i in range(repeats):
             base.append(_seconds(baseline))
-            times.append(_seconds(analyse))
+            times.append(_seconds([sys.executable, "-m", "study", "analyze", str(study), "--out", str(Path(tmp) / f"out{i}")]))
     median, base_median = statistics.median(times), statistics.median(base)
     return {"analyze_demo_s": {
         "median": round(median, 3), "unit": "s", "target": "a few seconds (<= 5)", "repeats": repeats,
