@@ -84,7 +84,7 @@ class JournalRead:
 def _parse_line(raw: bytes) -> dict[str, Any] | None:
     try:
         event = json.loads(raw.decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError):
+    except (UnicodeDecodeError, ValueError, RecursionError):  # ValueError: also an over-long integer
         return None
     if not isinstance(event, dict) or not isinstance(event.get("event"), str):
         return None
@@ -111,6 +111,8 @@ def read_journal(path: Path) -> JournalRead:
         data = Path(path).read_bytes()
     except FileNotFoundError:
         raise StudyError(f"journal {path} does not exist") from None
+    except OSError as exc:
+        raise StudyError(f"journal {path} cannot be read ({exc.strerror or exc})") from None
     lines, unterminated = _split(data)
     events: list[dict[str, Any]] = []
     bad: list[int] = []
@@ -179,6 +181,10 @@ class Journal:
         try:
             if state.unterminated or state.unacknowledged:
                 self._recover(state)
+        except OSError as exc:  # e.g. a full disk while copying the bad lines aside: nothing is lost
+            self.close()
+            raise StudyError(f"recovering the journal {path} failed ({exc.strerror or exc}); "
+                             "its bytes are untouched, so resuming can be tried again") from None
         except BaseException:
             self.close()
             raise
@@ -226,10 +232,17 @@ class Journal:
             raise ValueError("'seq' and 'time' are set by the journal, not the caller")
         record = {"seq": self._seq + 1, "time": utc_now(), **event}
         line = encode_event(record)
-        written = os.write(self._fd, line)
-        while written < len(line):  # a short write: finish the same line
-            written += os.write(self._fd, line[written:])
-        os.fsync(self._fd)
+        try:
+            written = os.write(self._fd, line)
+            while written < len(line):  # a short write: finish the same line
+                written += os.write(self._fd, line[written:])
+            os.fsync(self._fd)
+        except OSError as exc:  # e.g. a full disk: a later line must never be glued onto a partial one
+            self.close()
+            raise StudyError(
+                f"writing the journal {self.path} failed ({exc.strerror or exc}); it is closed with every "
+                "earlier event kept, and the session can be resumed once the cause is fixed"
+            ) from None
         self._seq += 1
         return record
 

@@ -158,3 +158,74 @@ def test_nonfinite_never_written(tmp_path):
     with Journal(path) as j:
         j.append({"event": "x", "v": math.inf})
     assert "Infinity" not in path.read_text()
+
+
+def _fail_writes(monkeypatch, *, partial: int | None = None, on: str = "write"):
+    """os.write (after `partial` bytes, if given) or os.fsync raises ENOSPC from now on."""
+    import errno
+
+    real_write = os.write
+    state = {"first": True}
+
+    def write(fd, data):
+        if partial is not None and state["first"]:
+            state["first"] = False
+            return real_write(fd, data[:partial])
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def fsync(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, on, write if on == "write" else fsync)
+    return lambda: monkeypatch.undo()
+
+
+@pytest.mark.parametrize("partial, on", [(10, "write"), (None, "write"), (None, "fsync")])
+def test_disk_full_closes_the_journal_in_one_sentence_and_loses_no_later_event(tmp_path, monkeypatch, partial, on):
+    path = tmp_path / "j.jsonl"
+    j = Journal(path)
+    j.append({"event": "a"})
+    restore = _fail_writes(monkeypatch, partial=partial, on=on)
+    with pytest.raises(StudyError, match="No space left on device.*resum"):
+        j.append({"event": "b", "text": "x" * 40})
+    restore()
+    with pytest.raises(StudyError, match="closed"):  # nothing more is glued onto a partial line
+        j.append({"event": "c"})
+    j.close()
+    with Journal.open_for_resume(path) as again:  # the state on disk is resumable
+        again.append({"event": "c"})
+    events = [e["event"] for e in read_journal(path).events]
+    assert events[0] == "a" and events[-1] == "c"
+    assert events.count("c") == 1
+
+
+def test_a_line_with_an_overlong_number_is_a_bad_line_not_a_crash(tmp_path):
+    path = tmp_path / "j.jsonl"
+    _write_events(path, 1)
+    with open(path, "ab") as fh:
+        fh.write(b'{"seq":' + b"9" * 5000 + b',"event":"x"}\n')
+    read = read_journal(path)
+    assert len(read.events) == 1 and read.bad_lines == [2]
+
+
+def test_a_folder_or_unreadable_journal_is_one_sentence(tmp_path):
+    folder = tmp_path / "j.jsonl"
+    folder.mkdir()
+    with pytest.raises(StudyError, match="cannot be read"):
+        read_journal(folder)
+
+
+def test_disk_full_during_recovery_is_one_sentence_and_retryable(tmp_path, monkeypatch):
+    path = tmp_path / "j.jsonl"
+    _write_events(path, 2)
+    with open(path, "ab") as fh:
+        fh.write(b'{"seq":3,"ti')
+    before = path.read_bytes()
+    _fail_writes(monkeypatch, on="fsync")
+    with pytest.raises(StudyError, match="recovering the journal.*tried again"):
+        Journal.open_for_resume(path)
+    monkeypatch.undo()
+    assert path.read_bytes() == before
+    with Journal.open_for_resume(path) as j:
+        j.append({"event": "after"})
+    assert [e["event"] for e in read_journal(path).events][-1] == "after"
