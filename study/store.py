@@ -149,6 +149,8 @@ def ensure_dir(path: Path) -> Path:
             folder.mkdir(mode=DIR_MODE)
         except FileExistsError:
             pass
+        except OSError as exc:  # no permission, a file where a folder should be, a full disk
+            raise StudyError(f"the folder {folder} cannot be created ({exc.strerror or exc})") from None
         os.chmod(folder, DIR_MODE)  # mkdir's mode is masked by the umask
     return path
 
@@ -159,13 +161,15 @@ def atomic_path(path: Path, *, overwrite: bool = True) -> Iterator[Path]:
 
     If the body raises, the temporary file is removed and `path` is untouched. With
     overwrite=False an existing `path` is refused (FileExistsError), atomically (link, not rename).
+    Any other failure to write (a full disk, no permission) is one StudyError sentence.
     """
     path = Path(path)
     ensure_dir(path.parent)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp = Path(name)
+    tmp = None
     try:
+        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        os.close(fd)
+        tmp = Path(name)
         os.chmod(tmp, FILE_MODE)
         yield tmp
         fd = os.open(tmp, os.O_RDONLY)
@@ -179,10 +183,21 @@ def atomic_path(path: Path, *, overwrite: bool = True) -> Iterator[Path]:
         else:
             os.link(tmp, path)
             os.unlink(tmp)
+        fsync_dir(path.parent)
+    except FileExistsError:
+        if overwrite:
+            raise _write_failed(path, "it exists") from None
+        raise
+    except OSError as exc:
+        raise _write_failed(path, exc.strerror or str(exc)) from None
     finally:
-        if tmp.exists():
+        if tmp is not None and tmp.exists():
             tmp.unlink()
-    fsync_dir(path.parent)
+
+
+def _write_failed(path: Path, why: str) -> StudyError:
+    state = "it is kept as it was" if path.exists() else "it was not created"
+    return StudyError(f"writing {path} failed ({why}); {state}")
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

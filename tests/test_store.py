@@ -200,3 +200,30 @@ def test_atomic_path_can_refuse_to_overwrite(tmp_path):
             tmp.write_bytes(b"half")
             raise RuntimeError("crash mid-write")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.bin"]
+
+
+@pytest.mark.parametrize("on", ["fsync", "replace"])
+def test_disk_full_on_an_atomic_write_is_one_sentence_and_keeps_the_old_file(tmp_path, monkeypatch, on):
+    import errno
+
+    path = tmp_path / "t.tsv"
+    atomic_write_text(path, "old\n")
+
+    def full(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(os, on, full)
+    with pytest.raises(StudyError, match=r"No space left on device.*kept as it was"):
+        atomic_write_text(path, "new\n")
+    monkeypatch.undo()
+    assert path.read_text() == "old\n"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["t.tsv"]
+
+
+def test_a_folder_that_cannot_be_created_is_one_sentence(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    with pytest.raises(StudyError, match="cannot be created"):
+        store.ensure_dir(blocker / "study")
+    with pytest.raises(StudyError, match="cannot be created"):
+        atomic_write_text(blocker / "study" / "t.tsv", "x\n")
