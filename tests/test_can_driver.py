@@ -183,6 +183,9 @@ def test_nonfinite_setpoint_sends_zero_and_is_journalled():
     hw.command(99.0)  # beyond the profile's range: zero instead, never an exception into the loop
     hw.step(DT)
     assert hw.read().current == 0.0
+    hw.command(1e308)  # finite, but its raw value overflows: zero too
+    hw.step(DT)
+    assert hw.read().current == 0.0
     hw.close()
     assert events[-1]["event"] == "can_closed"
 

@@ -102,10 +102,18 @@ def test_status_saturates_like_the_firmware():
     assert raw["Velocity"] == 2047 and raw["Current"] == -1024
 
 
-@pytest.mark.parametrize("torque", [40.0, -40.0, math.nan, math.inf])
+@pytest.mark.parametrize("torque", [40.0, -40.0, math.nan, math.inf, 1e308, -1e308])
 def test_unencodable_torque_is_refused(torque):
+    # 1e308 is finite but 1e308 / 0.001 overflows to infinity: still a ProfileError, never an OverflowError
     with pytest.raises(pf.ProfileError):
         pf.encode_command(pf.Command(torque, True, 0))
+
+
+@pytest.mark.parametrize("field", ["angle", "velocity", "current"])
+def test_unencodable_status_is_refused(field):
+    values = {"angle": 0.0, "velocity": 0.0, "current": 0.0, field: 1e308}
+    with pytest.raises(pf.ProfileError):
+        pf.encode_status(pf.Status(faults=Fault.NONE, counter=0, **values))
 
 
 @settings(max_examples=200, deadline=None)

@@ -161,6 +161,14 @@ def _encode(frame_id: int, signals: dict, scaling: bool = True, strict: bool = T
     return seal(frame_id, data)
 
 
+def _raw(name: str, value: float, lsb: float) -> int:
+    """A physical value in counts of `lsb`; ProfileError if it is not finite or overflows on the way."""
+    try:
+        return round(value / lsb)
+    except (OverflowError, ValueError):  # inf (also a finite value beyond float range / lsb), nan
+        raise ProfileError(f"{name} {value!r} is not finite or far out of range") from None
+
+
 def encode_command(cmd: Command) -> bytes:
     """The HostCommand payload; ProfileError if the torque is not finite or out of range."""
     if not math.isfinite(cmd.torque):
@@ -168,7 +176,7 @@ def encode_command(cmd: Command) -> bytes:
     return _encode(
         COMMAND_ID,
         {
-            "TorqueSetpoint": round(cmd.torque / TORQUE_LSB),
+            "TorqueSetpoint": _raw("torque set-point", cmd.torque, TORQUE_LSB),
             "Enable": int(cmd.enable),
             "EstopRequest": int(cmd.estop),
             "FaultReset": int(cmd.fault_reset),
@@ -209,9 +217,9 @@ def encode_status(status: Status) -> bytes:
     return _encode(
         STATUS_ID,
         {
-            "Angle": round(status.angle / ANGLE_LSB),
-            "Velocity": round(status.velocity / VELOCITY_LSB),
-            "Current": round(status.current / CURRENT_LSB),
+            "Angle": _raw("status angle", status.angle, ANGLE_LSB),
+            "Velocity": _raw("status velocity", status.velocity, VELOCITY_LSB),
+            "Current": _raw("status current", status.current, CURRENT_LSB),
             "FaultFlags": int(status.faults) & int(DEVICE_FAULTS),
             "Counter": status.counter % COUNTER_MODULO,
         },
