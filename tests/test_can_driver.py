@@ -149,6 +149,26 @@ def test_raw_log_closed_when_the_session_fails(tmp_path):
     assert len(list(can.LogReader(str(path)))) == hw.raw_log.frames
 
 
+def test_raw_log_and_device_released_even_when_the_bus_fails_to_shut_down(tmp_path):
+    path = tmp_path / "can.blf"
+    events = []
+    hw = CanHandwheel({"interface": "virtual"}, log_path=path, journal=events.append)
+    hw.connect()
+    hw.arm()
+    bus = hw.bus
+
+    def failing_shutdown():
+        can.BusABC.shutdown(bus)
+        raise can.CanOperationError("adapter gone")
+
+    bus.shutdown = failing_shutdown
+    with pytest.raises(can.CanOperationError):
+        hw.close()
+    assert hw.raw_log.closed and not hw.device.alive
+    assert len(list(can.LogReader(str(path)))) == hw.raw_log.frames > 0
+    assert events[-1]["event"] == "can_closed"
+
+
 def test_two_sessions_do_not_cross_talk():
     a, b = CanHandwheel({"interface": "virtual"}), CanHandwheel({"interface": "virtual"})
     assert a.bus_config["channel"] != b.bus_config["channel"]

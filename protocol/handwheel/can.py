@@ -137,14 +137,18 @@ class CanHandwheel(Handwheel):
                 self._send_heartbeat(state=2)
         except Exception:  # the way out must finish: the device's watchdog zeroes torque anyway
             pass
-        finally:
-            if self.device is not None:
-                self.device.stop()
-            if self.bus is not None:
-                self.bus.shutdown()
-            self._journal({"event": "can_closed", **self.stats()})
-            if self.raw_log is not None:
-                self.raw_log.stop()
+        finally:  # each release runs even when one before it fails (its error propagates after)
+            try:
+                if self.device is not None:
+                    self.device.stop()
+            finally:
+                try:
+                    if self.bus is not None:
+                        self.bus.shutdown()
+                finally:
+                    self._journal({"event": "can_closed", **self.stats()})
+                    if self.raw_log is not None:
+                        self.raw_log.stop()
 
     # -- the tick --------------------------------------------------------------------------------
 
