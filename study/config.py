@@ -494,22 +494,31 @@ def _safety(value: Any, walls: Any, error) -> tuple[dict[str, Any], Any]:
 
 def _check_passivity(walls: Any, plant: Any, limits: Any, error) -> None:
     """The virtual wall must be passive and stable for the loop period and the wheel's damping."""
+    import numpy as np
+
     from protocol.safety import check_wall_passivity
 
-    _delegate(
-        lambda _: check_wall_passivity(
-            walls.k_lock,
-            walls.damping,
-            plant.dt,
-            plant.handwheel.inertia,
-            plant.handwheel.damping,
-            max_torque_nm=limits.max_torque_nm,
-            cutoff_margin=walls.cutoff_margin,
-        ),
-        None,
-        "lock",
-        error,
-    )
+    try:
+        _delegate(
+            lambda _: check_wall_passivity(
+                walls.k_lock,
+                walls.damping,
+                plant.dt,
+                plant.handwheel.inertia,
+                plant.handwheel.damping,
+                max_torque_nm=limits.max_torque_nm,
+                cutoff_margin=walls.cutoff_margin,
+            ),
+            None,
+            "lock",
+            error,
+        )
+    except (ArithmeticError, np.linalg.LinAlgError):  # numbers too large for the check: refused, never run
+        raise error(
+            f"lock: the lock wall's passivity cannot be checked with plant.handwheel.inertia = "
+            f"{plant.handwheel.inertia:g} and plant.handwheel.damping = {plant.handwheel.damping:g} "
+            "(the numbers overflow); use physical values"
+        ) from None
 
 
 def _delegate(build: Callable[[Any], Any], value: Any, section: str, error) -> Any:

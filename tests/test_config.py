@@ -197,6 +197,8 @@ OWNED = [
     (lambda m: m["lock"].update(lock_angle_deg="120"), "lock.lock_angle_deg"),
     # the wall must be passive at the loop period: Colgate & Schenkel b > K*T/2 + B with b = 0.368, T = 1 ms
     (lambda m: m["lock"].update(k_lock=600.0), "lock: the lock wall is not passive"),
+    # a finite but absurd damping overflows the passivity check's eigenvalues: refused in one sentence
+    (lambda m: m["plant"]["handwheel"].update(damping=1e308), "lock: the lock wall's passivity cannot be checked"),
     # targets faster than the safety speed limit: 2*pi*f*A at 2 Hz and 30 deg is 6.6 rad/s
     (lambda m: m["safety"].update(max_speed_rad_s=5.0), "trials.sweep.frequencies_hz[5] (2 Hz at 30°) asks for a peak speed of 6.6"),
     (lambda m: m["trials"]["return"].update(ramp_deg_s=600.0), "trials.return.ramp_deg_s (600°/s) must be below"),
@@ -224,3 +226,30 @@ def test_runtime_objects_come_from_the_validated_tables():
         assert cfg.make_law(cid).torque is not None
     with pytest.raises(StudyError, match="not a condition of this study"):
         cfg.make_law("hps")
+
+
+BAD_VALUES = [None, True, -1, 10**30, 1.5, math.nan, math.inf, -math.inf, 1e308, "", "ü→", [], [math.nan], {}, {"a": 1}]
+
+
+def _leaves(obj, prefix=()):
+    """Every path into the default mapping (tables, lists and values)."""
+    if prefix:
+        yield prefix
+    items = obj.items() if isinstance(obj, dict) else enumerate(obj) if isinstance(obj, list) else ()
+    for key, value in items:
+        yield from _leaves(value, prefix + (key,))
+
+
+def test_any_field_replaced_by_a_bad_value_is_one_sentence_or_accepted():
+    base = default_mapping()
+    for path in _leaves(base):
+        for bad in BAD_VALUES:
+            mapping = copy.deepcopy(base)
+            parent = mapping
+            for key in path[:-1]:
+                parent = parent[key]
+            parent[path[-1]] = bad
+            try:
+                config_from_mapping(mapping)
+            except StudyError as exc:
+                assert "\n" not in str(exc), (path, bad)
