@@ -69,6 +69,19 @@ def test_arming_needs_an_enable_edge_and_a_host_heartbeat():
     assert fw.armed
 
 
+def test_enable_held_across_a_controller_restart_does_not_arm_it():
+    """A host still sending Enable = 1 (a running trial) when the controller restarts must not re-arm
+    it: after power-up only a 0 -> 1 edge that the controller itself saw arms, whatever arrives first."""
+    fw = DeviceFirmware()  # freshly powered up
+    h = Host(fw)  # the host heartbeat arrives before any command
+    for _ in range(5):
+        s = h.tick(2.0)  # Enable = 1, as the host kept sending it through the restart
+        assert not fw.armed and s.current == 0.0 and s.faults & Fault.NOT_ARMED
+    h.send(0.0, enable=False)
+    h.send(0.0, enable=True)
+    assert fw.armed
+
+
 def test_current_is_torque_over_kt_through_the_gear(host):
     host.arm()
     s = host.tick(2.0)

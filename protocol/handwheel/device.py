@@ -83,7 +83,9 @@ class DeviceFirmware:
         self.hand_torque = math.nan
         self.rejects: Counter[str] = Counter()
         self.commands = 0
-        self._enable_prev = False
+        # True at power-up: only an Enable = 0 seen by this controller makes the next Enable = 1 an
+        # edge, so a host still sending Enable = 1 through a controller restart does not re-arm it.
+        self._enable_prev = True
         self._bad_pending = False  # a rejected command since the last valid one: zero torque
         self._last_valid = -1  # step of the last valid command
         self._host_hb_step: int | None = None
