@@ -183,32 +183,46 @@ def zero_torque_on_exit(driver: Handwheel) -> Iterator[Handwheel]:
     """Around a whole session: on any exit, zero torque and disarm; signals unwind it cleanly.
 
     SIGTERM and SIGHUP raise Terminated and SIGINT raises KeyboardInterrupt, each only once: a
-    second signal while the session unwinds is ignored, so it cannot cut the zeroing short. The
-    previous handlers are restored on exit. (Handlers can only be installed from the main thread;
-    elsewhere the guard still zeroes and disarms on exit.)
+    second signal while the session unwinds is ignored, so it cannot cut the zeroing short. A first
+    signal during the guard's own zeroing and disarming is held until both are done, then raised
+    (unless an exception is already unwinding). The previous handlers are restored on exit.
+    (Handlers can only be installed from the main thread; elsewhere the guard still zeroes and
+    disarms on exit.)
     """
     previous: dict[int, Any] = {}
     fired: list[int] = []
+    cleaning: list[bool] = []  # set while the guard zeroes and disarms: a first signal is held
 
     def handler(signum: int, frame: object) -> None:
         if fired:
             return  # already unwinding
         fired.append(signum)
-        if signum == signal.SIGINT:
-            raise KeyboardInterrupt
-        raise Terminated(signum)
+        if not cleaning:
+            _raise_for(signum)
 
     if threading.current_thread() is threading.main_thread():
         for name in ("SIGTERM", "SIGHUP", "SIGINT"):
             signum = getattr(signal, name, None)
             if signum is not None:
                 previous[signum] = signal.signal(signum, handler)
+    held = 0
     try:
         yield driver
     finally:
+        cleaning.append(True)
+        held = len(fired)  # 0 unless a signal already fired (and is unwinding, or was handled)
         with contextlib.suppress(Exception):
             driver.command(0.0)
         with contextlib.suppress(Exception):
             driver.disarm()
         for signum, old in previous.items():
             signal.signal(signum, old)
+    if len(fired) > held:  # a normal exit, and the first signal arrived during the clean-up
+        _raise_for(fired[0])
+
+
+def _raise_for(signum: int) -> None:
+    """The exception a stopping signal becomes: KeyboardInterrupt for SIGINT, else Terminated."""
+    if signum == signal.SIGINT:
+        raise KeyboardInterrupt
+    raise Terminated(signum)

@@ -226,6 +226,33 @@ def test_a_second_signal_cannot_cut_the_unwinding_short(name, raised):
     assert signal.getsignal(signum) is before
 
 
+class SignalOnZero(SimulatedHandwheel):
+    """A wheel during whose zero command a signal arrives (SIGTERM in the guard's own clean-up)."""
+
+    signum = signal.SIGTERM
+
+    def command(self, tau):
+        super().command(tau)
+        if tau == 0.0:
+            os.kill(os.getpid(), self.signum)
+
+
+@pytest.mark.parametrize(("name", "raised"), [("SIGTERM", Terminated), ("SIGINT", KeyboardInterrupt)])
+def test_a_first_signal_during_the_guards_clean_up_still_disarms_then_stops(name, raised):
+    signum = getattr(signal, name)
+    before = signal.getsignal(signum)
+    wheel = SignalOnZero(FRICTIONLESS, DT)
+    wheel.signum = signum
+    wheel.connect()
+    wheel.arm()
+    wheel.command(1.0)
+    with pytest.raises(raised):
+        with zero_torque_on_exit(wheel):
+            pass  # a normal end: the signal arrives while the guard zeroes the torque
+    assert wheel.motor_torque == 0.0 and not wheel.enabled  # disarm still ran
+    assert signal.getsignal(signum) is before  # and the handlers were restored
+
+
 def test_guard_disarms_at_a_normal_end():
     loop, wheel, *_ = make_loop()
     with zero_torque_on_exit(wheel):
