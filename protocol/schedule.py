@@ -12,7 +12,7 @@ its row, and a resumed session gets its own assignment back, so an interrupted s
 counted twice and never loses its row. `confirm` marks it completed; `release` (on abort) frees
 the row; a held row whose session journal already ends in session_completed or session_aborted
 (the process died between the two writes) is closed out the same way the next time the ledger is
-opened. An experimenter's override order is recorded with its reason.
+opened. An experimenter's override order is recorded with its reason. A ledger entry that is not well formed is refused in one sentence.
 """
 
 from __future__ import annotations
@@ -106,18 +106,20 @@ def read_ledger(study: StudyPaths) -> LedgerState | None:
     """The ledger's state, or None when the study has none yet."""
     if not study.ledger.exists() or study.ledger.stat().st_size == 0:
         return None
-    return _state(read_journal(study.ledger).events)
+    return _state(read_journal(study.ledger).events, study)
 
 
-def _state(events: list[dict]) -> LedgerState | None:
+def _state(events: list[dict], study: StudyPaths) -> LedgerState | None:
     start = next((e for e in events if e["event"] == "ledger_started"), None)
     if start is None:
         return None
+    _check_start(start, study)
     conditions = tuple(start["conditions"])
     orders = [tuple(o) for o in start["orders"]]
     sessions: dict[tuple[str, str], dict] = {}
     for e in events:
         if e["event"] in (HELD, CONFIRMED, RELEASED):
+            _check_entry(e, len(orders), study)
             sessions[(e["subject"], e["session"])] = e
     counts = [0] * len(orders)
     for e in sessions.values():
@@ -126,26 +128,52 @@ def _state(events: list[dict]) -> LedgerState | None:
     return LedgerState(conditions, orders, sessions, counts)
 
 
+def _malformed(entry: dict, study: StudyPaths) -> StudyError:
+    return StudyError(f"the counterbalancing ledger {study.ledger}: entry seq {entry.get('seq')} is not valid "
+                      "(edited by hand?); restore the file from a backup, it is never rewritten here")
+
+
+def _strings(value: object) -> bool:
+    return isinstance(value, list) and all(isinstance(v, str) for v in value)
+
+
+def _check_start(start: dict, study: StudyPaths) -> None:
+    """ledger_started names the conditions and one order of them per design row."""
+    conditions, orders = start.get("conditions"), start.get("orders")
+    if not (_strings(conditions) and conditions and isinstance(orders, list) and orders
+            and all(_strings(o) and sorted(o) == sorted(conditions) for o in orders)):
+        raise _malformed(start, study)
+
+
+def _check_entry(entry: dict, n_slots: int, study: StudyPaths) -> None:
+    """An assignment entry names its session, an order, a seed and a design row (or None)."""
+    slot = entry.get("slot")
+    if not (isinstance(entry.get("subject"), str) and isinstance(entry.get("session"), str)
+            and _strings(entry.get("order")) and isinstance(entry.get("seed"), int)
+            and (slot is None or type(slot) is int and 0 <= slot < n_slots)):
+        raise _malformed(entry, study)
+
+
 def _open(study: StudyPaths, conditions: Sequence[str] | None, *, reconcile: bool = False) -> tuple[Journal, LedgerState]:
     """The ledger, locked, started for these conditions if new; a different design is refused."""
     path = study.ledger
     journal = Journal.open_for_resume(path, wait_s=LOCK_WAIT_S) if path.exists() else Journal(path, wait_s=LOCK_WAIT_S)
     try:
-        state = _state(read_journal(path).events)
+        state = _state(read_journal(path).events, study)
         if state is None:
             if conditions is None:
                 raise StudyError(f"the study {study.dir} has no counterbalancing ledger yet")
             journal.append(
                 {"event": "ledger_started", "conditions": list(conditions), "orders": design_orders(conditions)}
             )
-            state = _state(read_journal(path).events)
+            state = _state(read_journal(path).events, study)
         elif conditions is not None and tuple(conditions) != state.conditions:
             raise StudyError(
                 f"the study's ledger balances the conditions {', '.join(state.conditions)}, but this "
                 f"configuration has {', '.join(conditions)}; use a new --data folder for a different design"
             )
         if reconcile and _reconcile(study, journal, state):
-            state = _state(read_journal(path).events)
+            state = _state(read_journal(path).events, study)
         return journal, state
     except BaseException:
         journal.close()

@@ -221,3 +221,28 @@ def test_an_ordinary_confirm_after_the_journal_says_completed_is_not_a_reconcili
     confirm(study, "sub-01", 1)
     entry = read_ledger(study).sessions[("sub-01", "ses-01")]
     assert entry["event"] == "confirmed" and "reason" not in entry
+
+
+@pytest.mark.parametrize("line", [
+    b'{"seq":99,"time":"t","event":"assigned"}',  # no subject, session or slot
+    b'{"seq":99,"time":"t","event":"assigned","subject":"sub-09","session":"ses-01","slot":42}',  # no such row
+    b'{"seq":99,"time":"t","event":"assigned","subject":"sub-09","session":"ses-01","slot":-1}',
+    b'{"seq":99,"time":"t","event":"assigned","subject":"sub-09","session":"ses-01","slot":"0"}',
+])  # fmt: skip
+def test_a_malformed_ledger_entry_is_one_sentence(tmp_path, line):
+    study = StudyPaths(tmp_path)
+    _assign(study, "sub-01")
+    with open(study.ledger, "ab") as fh:
+        fh.write(line + b"\n")
+    with pytest.raises(StudyError, match="counterbalancing ledger .* entry seq 99 is not valid"):
+        _assign(study, "sub-02")
+    with pytest.raises(StudyError, match="entry seq 99 is not valid"):
+        read_ledger(study)
+
+
+def test_a_malformed_ledger_start_is_one_sentence(tmp_path):
+    study = StudyPaths(tmp_path)
+    with open(study.ledger, "ab") as fh:
+        fh.write(b'{"seq":1,"time":"t","event":"ledger_started","conditions":3}\n')
+    with pytest.raises(StudyError, match="entry seq 1 is not valid"):
+        _assign(study, "sub-01")
