@@ -12,7 +12,9 @@ its row, and a resumed session gets its own assignment back, so an interrupted s
 counted twice and never loses its row. `confirm` marks it completed; `release` (on abort) frees
 the row; a held row whose session journal already ends in session_completed or session_aborted
 (the process died between the two writes) is closed out the same way the next time the ledger is
-opened. An experimenter's override order is recorded with its reason. A ledger entry that is not well formed is refused in one sentence.
+opened. A released session that is resumed (the process stopped between the release and the
+journal's session_aborted) and then completes is confirmed after all. An experimenter's override
+order is recorded with its reason. A ledger entry that is not well formed is refused in one sentence.
 """
 
 from __future__ import annotations
@@ -260,7 +262,11 @@ def _close_out(study: StudyPaths, subject: str, session: int | str, event: str, 
             raise StudyError(f"{subject} {label} has no assignment in the counterbalancing ledger")
         if entry["event"] == event:
             return  # already done (a resumed runner may repeat the last step)
-        if entry["event"] != HELD:
+        if event == CONFIRMED and entry["event"] == RELEASED:
+            # released, then the process stopped before the session journal said aborted: the session
+            # was resumed and has now completed with the order it holds, so it counts as completed
+            reason = "completed after a release whose abort never reached the session journal"
+        elif entry["event"] != HELD:
             raise StudyError(f"{subject} {label} is {entry['event']} in the ledger and cannot now be {event}")
         record = {"event": event, **_carry(entry)}
         if reason is not None:

@@ -223,6 +223,18 @@ def test_an_ordinary_confirm_after_the_journal_says_completed_is_not_a_reconcili
     assert entry["event"] == "confirmed" and "reason" not in entry
 
 
+def test_a_session_resumed_after_a_crash_between_its_release_and_its_abort_can_still_complete(tmp_path):
+    # _finish releases the slot first, then journals session_aborted: a crash in between leaves a resumable
+    # session whose ledger entry is released; when that session completes, its confirm must not be refused
+    study = StudyPaths(tmp_path)
+    first = _assign(study, "sub-01")
+    release(study, "sub-01", 1, reason="aborted")
+    confirm(study, "sub-01", 1)
+    entry = read_ledger(study).sessions[("sub-01", "ses-01")]
+    assert entry["event"] == "confirmed" and entry["slot"] == first.slot and "after a release" in entry["reason"]
+    assert read_ledger(study).completed()[first.slot] == 1
+
+
 @pytest.mark.parametrize("line", [
     b'{"seq":99,"time":"t","event":"assigned"}',  # no subject, session or slot
     b'{"seq":99,"time":"t","event":"assigned","subject":"sub-09","session":"ses-01","slot":42}',  # no such row
