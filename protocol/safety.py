@@ -386,7 +386,7 @@ class SafetySupervisor:
         if self._stale >= self._deadline:
             return FaultKind.STALE_STATUS, f"no fresh handwheel status for {self._stale} ticks"
         if state is None:
-            return None if math.isfinite(tau) else (FaultKind.BAD_REQUEST, f"the law returned {tau!r}")
+            return self._check_request(tau)
         faults = state.faults
         if faults and _int_and(faults, _LATCHING_MASK):
             flags = Fault(_int_and(faults, _LATCHING_MASK))
@@ -394,14 +394,21 @@ class SafetySupervisor:
         theta, omega = state.theta, state.omega
         if not (_isfinite(theta) and _isfinite(omega)):
             return FaultKind.BAD_STATUS, f"the status held theta={theta!r}, omega={omega!r}"
-        if not _isfinite(tau):
-            return FaultKind.BAD_REQUEST, f"the law returned {tau!r}"
-        if tau > self._fault_tau or tau < -self._fault_tau:
-            return FaultKind.OVER_LIMIT, f"the law asked for {tau:.3g} N*m (fault limit {self._fault_tau:g})"
+        request = self._check_request(tau)
+        if request is not None:
+            return request
         if omega >= self._latch_speed or omega <= -self._latch_speed:
             return FaultKind.SPEED_RUNAWAY, f"the wheel turned at {omega:.3g} rad/s (latch {self._latch_speed:g})"
         if theta > self._cutoff or theta < -self._cutoff:
             return FaultKind.BEYOND_LOCK, f"the wheel reached {theta:.3g} rad, beyond the cut-off {self._cutoff:.3g}"
+        return None
+
+    def _check_request(self, tau: float) -> tuple[FaultKind, str] | None:
+        """The law's request: finite and within the fault limit (checked with or without a status)."""
+        if not _isfinite(tau):
+            return FaultKind.BAD_REQUEST, f"the law returned {tau!r}"
+        if tau > self._fault_tau or tau < -self._fault_tau:
+            return FaultKind.OVER_LIMIT, f"the law asked for {tau:.3g} N*m (fault limit {self._fault_tau:g})"
         return None
 
 

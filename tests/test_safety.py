@@ -188,6 +188,16 @@ def test_missing_status_counts_as_stale():
     assert sup.latched.kind == FaultKind.STALE_STATUS
 
 
+def test_over_limit_request_latches_on_a_tick_without_a_status():
+    """The request is checked whether or not this tick has a status: a tick whose status is missing
+    (before the deadline) must not turn a law error into a saturated torque."""
+    sup = running()
+    for k in range(1000, 1050):
+        sup.limit(k * DT, 1.0, state(k))
+    assert sup.limit(1.05, 100.0, None) == 0.0
+    assert sup.latched is not None and sup.latched.kind == FaultKind.OVER_LIMIT
+
+
 def test_estop_latches_until_rearm_then_soft_starts():
     sup = running()
     for k in range(1000, 1100):
