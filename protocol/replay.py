@@ -114,10 +114,14 @@ def load_session(session_dir: Path) -> StoredSession:
     info = read_json(paths.session_json)
     events = read_journal(paths.journal).events
     snapshot = info.get("config") or {}
-    text = snapshot.get("text")
-    if not text:
-        raise StudyError(f"{paths.session_json.name} holds no configuration text to replay with")
-    config = config_from_mapping(tomllib.loads(text), source=str(paths.session_json), text=text, label="snapshot")
+    text = snapshot.get("text") if isinstance(snapshot, dict) else None
+    if not text or not isinstance(text, str):
+        raise StudyError(f"{paths.session_json.name} holds no configuration snapshot text to replay with")
+    try:
+        mapping = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"the configuration snapshot in {paths.session_json.name} is not valid TOML ({exc})") from None
+    config = config_from_mapping(mapping, source=str(paths.session_json), text=text, label="snapshot")
     recorded = snapshot.get("sha256") or info.get("config_sha256")
     if recorded and recorded != config.sha256:
         raise StudyError(

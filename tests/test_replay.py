@@ -115,3 +115,13 @@ def test_bad_replay_arguments_get_one_sentence(session, tmp_path, capsys, argv, 
 def test_a_folder_that_is_not_a_session_is_refused(tmp_path):
     with pytest.raises(StudyError, match="is not a session folder"):
         check_session(tmp_path)
+
+
+@pytest.mark.parametrize("config", [{"text": "study = [", "sha256": "0"}, "not a table", {"text": 3}])
+def test_a_damaged_configuration_snapshot_is_one_sentence(copy, config):
+    info_path = copy / "sub-01_ses-01_session.json"
+    info = json.loads(info_path.read_text())
+    info["config"] = config
+    info_path.write_text(json.dumps(info))
+    with pytest.raises(StudyError, match="configuration snapshot"):
+        check_session(copy)
