@@ -66,12 +66,16 @@ class _Rig:
             self.hw.attach_hand(hand)
         self.period = self.hw.period
         self.hw.connect()
-        self._next = time.monotonic()
-        self.state: HandwheelState | None = self.hw.read()
-        if not self.hw.lockstep:  # a device's heartbeat (watchdog period, torque limit) comes every 100 ms
-            deadline = time.monotonic() + 3 * pf.HEARTBEAT_PERIOD_S
-            while self.hw.device_heartbeat is None and time.monotonic() < deadline:
-                self.tick(0.0)
+        try:
+            self._next = time.monotonic()
+            self.state: HandwheelState | None = self.hw.read()
+            if not self.hw.lockstep:  # a device's heartbeat (watchdog period, torque limit) comes every 100 ms
+                deadline = time.monotonic() + 3 * pf.HEARTBEAT_PERIOD_S
+                while self.hw.device_heartbeat is None and time.monotonic() < deadline:
+                    self.tick(0.0)
+        except BaseException:  # the caller's try has not begun: release the bus here
+            self.hw.close()
+            raise
 
     def tick(self, tau: float) -> HandwheelState | None:
         hw = self.hw

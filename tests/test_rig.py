@@ -134,3 +134,24 @@ def test_a_real_device_without_heartbeat_fails_the_device_drills():
     result = rig.drill_command_silence(fake)  # refused before anything is sent
     assert not result.passed and "no heartbeat" in result.detail
     assert rig._periods(fake, math.nan) == 1
+
+
+def test_a_rig_interrupted_while_it_waits_for_the_heartbeat_is_closed(monkeypatch):
+    """Ctrl-C (or any error) after the handwheel connected but before the drill's try: the bus, the
+    device and the raw log are still released and the wheel left disabled."""
+    opened = []
+
+    class Recorded(rig.CanHandwheel):
+        def connect(self):
+            opened.append(self)
+            super().connect()
+
+    def interrupted(self, tau):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rig, "CanHandwheel", Recorded)
+    monkeypatch.setattr(rig._Rig, "tick", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        rig.run_selftest({**VIRTUAL, "lockstep": False}, only=["estop"])
+    (hw,) = opened
+    assert hw._closed and not hw.device.alive
