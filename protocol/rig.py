@@ -97,8 +97,11 @@ class _Rig:
         self.hw.close()
 
 
-def _zero_current(state: HandwheelState | None) -> bool:
-    return state is not None and abs(state.current) < 1e-9
+def _zero_current(rig: _Rig, state: HandwheelState | None) -> bool:
+    """The status shows no torque: exactly zero current on the simulated wheel; on a real rig, whose
+    set-point is zero throughout and whose current monitor reads noise and offset, any status (the
+    drill then passes on the fault flag or the latch, as docs/safety.md says)."""
+    return state is not None and (not rig.virtual or abs(state.current) < 1e-9)
 
 
 # -- device-side drills ----------------------------------------------------------------------------
@@ -125,14 +128,14 @@ def _device_drill(rig: _Rig, name: str, flag: Fault, inject: Callable[[_Rig], No
     inject(rig)
     for _ in range(MAX_TICKS):
         state = rig.tick(tau)
-        if state is not None and state.faults & flag and _zero_current(state):
+        if state is not None and state.faults & flag and _zero_current(rig, state):
             reaction = (state.t - t0) * 1e3
             detail = f"{flag.name} and zero current {reaction:.1f} ms after the injection"
             ok = reaction <= limit_ms + 1e-6
             if latched:
                 for _ in range(5):  # a latched fault keeps the torque at zero
                     state = rig.tick(tau)
-                if not (_zero_current(state) and state.faults & Fault.NOT_ARMED):
+                if not (_zero_current(rig, state) and state.faults & Fault.NOT_ARMED):
                     ok, detail = False, detail + "; but the torque came back without a re-arm"
                 else:
                     detail += "; stays off until re-armed"
@@ -175,7 +178,7 @@ def drill_dropped_frames(rig: _Rig) -> DrillResult:
         tau = DRILL_TORQUE_NM if r.virtual else 0.0
         for _ in range(3):
             s = r.tick(tau)
-            if s is None or s.faults & (Fault.WATCHDOG | Fault.NOT_ARMED) or (r.virtual and _zero_current(s)):
+            if s is None or s.faults & (Fault.WATCHDOG | Fault.NOT_ARMED) or (r.virtual and _zero_current(r, s)):
                 return f"a single dropped command stopped the wheel: {s!r}"
         return ""
 
@@ -268,7 +271,7 @@ def _host_drill(rig: _Rig, limits: SafetyLimits, name: str, *, request: Callable
         if peak > limits.max_torque_nm + 1e-9:
             return DrillResult(name, False, math.nan, limit_ms, "host", f"the supervisor let {peak:.3g} N*m through")
         state = rig.tick(tau)
-        if t0 is not None and sup.latched is not None and _zero_current(state):
+        if t0 is not None and sup.latched is not None and _zero_current(rig, state):
             reaction = (state.t - t0) * 1e3
             kind = sup.latched.kind
             ok = reaction <= limit_ms + 1e-6 and kind in kinds

@@ -155,3 +155,23 @@ def test_a_rig_interrupted_while_it_waits_for_the_heartbeat_is_closed(monkeypatc
         rig.run_selftest({**VIRTUAL, "lockstep": False}, only=["estop"])
     (hw,) = opened
     assert hw._closed and not hw.device.alive
+
+
+def test_hardware_safe_drills_pass_on_a_rig_whose_current_monitor_reads_an_offset(monkeypatch):
+    """On a real rig the drills run at zero torque and pass on the fault flag or the latch (docs/safety.md):
+    a drive's current monitor reading a small offset at zero torque must not fail them."""
+    from protocol.handwheel.device import DeviceConfig as Config
+
+    exact = Config.current
+    monkeypatch.setattr(Config, "current", lambda self, tau: exact(self, tau) + 0.02)  # 2 LSB of offset
+    init = rig._Rig.__init__
+
+    def as_real(self, options, hand=rig._holding_hand):
+        init(self, options, hand)
+        self.virtual = False  # drive it as a real rig: zero set-points, the hardware-safe drills
+        while self.hw.device_heartbeat is None:  # as a real rig waits for it (lockstep here: 100 periods)
+            self.tick(0.0)
+
+    monkeypatch.setattr(rig._Rig, "__init__", as_real)
+    results = rig.run_selftest(VIRTUAL, only=rig.hardware_safe_drills())
+    assert {r.name: r.detail for r in results if not r.passed} == {}
