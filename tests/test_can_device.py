@@ -200,6 +200,11 @@ def test_free_motion_follows_eq1_and_the_encoder_quantises():
         assert abs(s.velocity - omega) <= pf.VELOCITY_LSB / 2 + 1e-12
 
 
+def test_the_largest_reportable_torque_limit_is_accepted_and_reported():
+    fw = DeviceFirmware(DeviceConfig(torque_limit_nm=65.535))
+    assert pf.decode(pf.DEVICE_HEARTBEAT_ID, fw.heartbeat()).torque_limit == pytest.approx(65.535)
+
+
 def test_heartbeat_every_100_ms(host):
     beats = [fid for _ in range(300) for fid, _ in host.fw.tick() if fid == pf.DEVICE_HEARTBEAT_ID]
     assert len(beats) == 3
@@ -208,7 +213,8 @@ def test_heartbeat_every_100_ms(host):
 
 
 @pytest.mark.parametrize("bad", [{"watchdog_ms": 0}, {"watchdog_ms": 2.5}, {"torque_limit_nm": -1.0},
-                                 {"current_limit_a": math.nan}])
+                                 {"current_limit_a": math.nan},
+                                 {"torque_limit_nm": 70.0}])  # beyond what its heartbeat can report
 def test_bad_device_config_is_one_sentence(bad):
     with pytest.raises(ParameterError, match=r"^device\.\w+ must"):
         DeviceConfig(**bad)

@@ -49,6 +49,10 @@ class DeviceConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ParameterError(f"device.{name} must be a finite positive number, got {value!r}")
+        reportable = pf.message(pf.DEVICE_HEARTBEAT_ID).get_signal_by_name("TorqueLimit").maximum
+        if self.torque_limit_nm > reportable:  # else the first heartbeat fails to encode and stops the device
+            raise ParameterError(f"device.torque_limit_nm must be at most {reportable:g} N*m (the heartbeat's "
+                                 f"TorqueLimit range), got {self.torque_limit_nm!r}")
         if not (isinstance(self.watchdog_ms, int) and 1 <= self.watchdog_ms <= 255):
             raise ParameterError(f"device.watchdog_ms must be a whole number of ms in 1..255, got {self.watchdog_ms!r}")
         if self.watchdog_ms * 1e-3 < self.period_s:
