@@ -227,7 +227,7 @@ def check_ratings(df, *, scale: tuple[float, float] | None = None, conditions: l
 
     dropped = {(e["participant_id"], e["factor"]) for e in excluded}
     mask = [(p, f) not in dropped and (p, None) not in dropped for p, f in zip(t["participant_id"], t["factor"])]
-    data = t[mask].copy()
+    data = t[pd.Series(mask, index=t.index, dtype=bool)].copy()  # an empty list would select columns
     data["_f"] = data["factor"].map({f: i for i, f in enumerate(fact_order)})
     data["_p"] = data["participant_id"].map({p: i for i, p in enumerate(participants)})
     data["_c"] = data["condition"].map({c: i for i, c in enumerate(cond_order)})

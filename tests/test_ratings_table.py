@@ -132,3 +132,10 @@ def test_ragged_and_binary_files_are_refused(tmp_path):
         load_ratings_table(binary)
     with pytest.raises(StudyError, match="neither tab- nor comma-separated"):
         load_ratings_table(write(tmp_path, "d.txt", "a b c\n1 2 3\n"))
+
+
+def test_a_table_whose_every_row_lacks_its_keys_leaves_nothing_to_analyse():
+    rows = [{"participant_id": "", "session": 1, "condition": "", "factor": "", "rating": r} for r in (3, 4)]
+    checked = check_ratings(pd.DataFrame(rows))
+    assert checked.data.empty and len(checked.problems) == 2
+
