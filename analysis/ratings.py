@@ -21,6 +21,7 @@ REQUIRED = ["participant_id", "session", "condition", "factor", "rating"]
 KEYS = ["participant_id", "condition", "factor"]
 MISSING = ["n/a", "NA", "N/A", "na", "NaN", "nan", ""]
 EXCLUSIONS = ("factor", "all")
+MAX_RATING = 1e9  # no rating scale is wider; squares of far larger values overflow the statistics and charts
 
 
 @dataclass
@@ -108,6 +109,11 @@ def _numeric(column, *, where: str, first_line: int | None):
         shown = ", ".join(f"{_where(i, first_line)} ({column.loc[i]!r})" for i in pos[:3])
         more = f" and {len(pos) - 3} more" if len(pos) > 3 else ""
         raise StudyError(f"{where}: the rating is not a number on {shown}{more}")
+    huge = values.abs() > MAX_RATING
+    if huge.any():
+        pos = [int(i) for i in column.index[huge.to_numpy()]]
+        shown = ", ".join(f"{_where(i, first_line)} ({column.loc[i]!r})" for i in pos[:3])
+        raise StudyError(f"{where}: the rating on {shown} exceeds the magnitude {MAX_RATING:g} of any rating scale")
     return values
 
 

@@ -134,6 +134,14 @@ def test_ragged_and_binary_files_are_refused(tmp_path):
         load_ratings_table(write(tmp_path, "d.txt", "a b c\n1 2 3\n"))
 
 
+def test_an_absurdly_large_rating_is_refused_in_one_sentence(tmp_path):
+    # squares of 1e200 overflow to inf (a variance, a chart's axis): no rating scale comes near MAX_RATING
+    rows = complete_rows()
+    rows[4] = rows[4].rsplit("\t", 1)[0] + "\t1e200\n"
+    with pytest.raises(StudyError, match=r"line 6 \('1e200'\).*magnitude"):
+        load_ratings_table(write(tmp_path, "r.tsv", HEADER + "".join(rows)))
+
+
 def test_a_table_whose_every_row_lacks_its_keys_leaves_nothing_to_analyse():
     rows = [{"participant_id": "", "session": 1, "condition": "", "factor": "", "rating": r} for r in (3, 4)]
     checked = check_ratings(pd.DataFrame(rows))
