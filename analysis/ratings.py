@@ -74,6 +74,10 @@ def load_ratings_table(path: Path):
     if not head.strip():
         raise StudyError(f"the ratings table {path} is empty")
     sep = _delimiter(path, head)
+    names = [n.strip() for n in next(csv.reader(head.splitlines()[:1], delimiter=sep), [])]
+    twice = next((n for i, n in enumerate(names) if n in names[:i]), None)
+    if twice is not None:  # pandas would rename the second one and silently read the first
+        raise StudyError(f"the ratings table {path} names the column {twice} twice")
     try:
         with warnings.catch_warnings():
             warnings.simplefilter("error", pd.errors.ParserWarning)  # a row longer than the header

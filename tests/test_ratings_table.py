@@ -147,3 +147,8 @@ def test_a_table_whose_every_row_lacks_its_keys_leaves_nothing_to_analyse():
     checked = check_ratings(pd.DataFrame(rows))
     assert checked.data.empty and len(checked.problems) == 2
 
+
+def test_a_column_named_twice_is_refused(tmp_path):
+    path = write(tmp_path, "r.tsv", HEADER.replace("\n", "\trating\n") + "sub-01\tses-01\tspring\tf\t3\t4\n")
+    with pytest.raises(StudyError, match="names the column rating twice"):
+        load_ratings_table(path)
