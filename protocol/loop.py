@@ -84,6 +84,13 @@ class ControlLoop:
             raise ParameterError(
                 f"the supervisor's period {supervisor.dt} s differs from the clock's {clock.period} s"
             )
+        reportable = getattr(driver, "max_speed_rad_s", None)
+        latch = supervisor.limits.latch_speed_rad_s
+        if reportable is not None and latch > reportable:
+            raise ParameterError(
+                f"safety.latch_speed_rad_s ({latch:g} rad/s) is above the fastest speed this handwheel's "
+                f"status reports ({reportable:g} rad/s), so the runaway latch could never trip; lower it"
+            )
         self.driver = driver
         self.plant = plant
         self.law = law

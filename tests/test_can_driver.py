@@ -6,6 +6,7 @@ import time
 import can
 import pytest
 
+from conditions.errors import ParameterError
 from conditions.handwheel import HandwheelParams
 from protocol.handwheel import canbus
 from protocol.handwheel import profile as pf
@@ -167,6 +168,25 @@ def test_raw_log_and_device_released_even_when_the_bus_fails_to_shut_down(tmp_pa
     assert hw.raw_log.closed and not hw.device.alive
     assert len(list(can.LogReader(str(path)))) == hw.raw_log.frames > 0
     assert events[-1]["event"] == "can_closed"
+
+
+def test_a_latch_speed_the_status_cannot_report_is_refused_by_the_loop():
+    """The status velocity saturates at 20.47 rad/s: a host latch speed above it could never trip (and the
+    speed limiter would never reach zero), so a loop with such limits is refused before it runs."""
+    from protocol.clock import SimulatedClock
+    from protocol.loop import ControlLoop
+    from protocol.safety import SafetyLimits, SafetySupervisor
+
+    hw = CanHandwheel({"interface": "virtual"})
+    assert hw.max_speed_rad_s == pytest.approx(20.47)
+    for latch, ok in ((20.0, True), (20.47, True), (25.0, False)):
+        sup = SafetySupervisor(SafetyLimits(latch_speed_rad_s=latch), DT)
+        make = lambda: ControlLoop(hw, object(), object(), sup, SimulatedClock(DT), speed_mps=10.0)  # noqa: E731
+        if ok:
+            make()
+        else:
+            with pytest.raises(ParameterError, match="latch_speed_rad_s"):
+                make()
 
 
 def test_two_sessions_do_not_cross_talk():

@@ -360,6 +360,11 @@ class CanHandwheel(Handwheel):
             self.device.attach_hand(hand)
 
     @property
+    def max_speed_rad_s(self) -> float:
+        """The fastest |omega| the status reports [rad/s]: its Velocity signal saturates there."""
+        return pf.message(pf.STATUS_ID).get_signal_by_name("Velocity").maximum
+
+    @property
     def hand_torque(self) -> float:
         """The simulated hand's torque during the last device period (nan on a real wheel)."""
         return self.device.firmware.hand_torque if self.device is not None else math.nan
