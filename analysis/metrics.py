@@ -1,24 +1,11 @@
 """Objective metrics per trial from telemetry, and their rank correlation with the ratings.
 
-The shared definitions are `conditions.metrics` (docs/model.md): overshoot, return_time,
-settling_time, residual_angle, hysteresis_half_width, loop_area, tracking_error. This module picks
-the part of each trial they apply to and adds what is specific to recorded trials
-(docs/data-format.md, section Derivatives, lists every column):
-- Return (free control), from the release: the first sample whose `target` is missing after the
-  hold (the runner's let-go cue), else the first sample after the hand torque last exceeded
-  RELEASE_TORQUE, else the start. Return time to RETURN_FRACTION of the release angle; overshoot;
-  settling time in a +-SETTLE_BAND (of the release angle) band around the residual angle; residual
-  angle (mean |theta| over the last 100 samples); oscillations = centre crossings whose excursion
-  on the far side exceeds that band.
-- Lock: wall penetration = deepest excursion past the lock angle on the trial's side; peak wall
-  torque = largest torque pushing the wheel back out of the wall while in contact; rebound =
-  largest retreat out of the wall between the first contact and a renewed contact within
-  REBOUND_WINDOW_S (a bounce; 0 without one); restitution = exit speed / entry speed of the first
-  contact; wall contacts = number of separate entries into the wall.
-- Sweep: hysteresis half-width at zero torque and loop area per whole cycle (J/cycle).
-- Tracking: e = theta - N * theta_rw (the roadwheel steer angle referred to the handwheel by the
-  steering ratio N of the configuration); peak |e| and RMS over the trial.
-Angles in rad, torques in N m, times in s.
+The measures of a trial are defined once, in `conditions.metrics.trial_measures` (docs/model.md,
+section Metrics): the runner stores them as the trial's summary in trials.tsv, and this module
+writes the same values to metrics.tsv (docs/data-format.md lists every column). What the analysis
+adds is reading the inputs the runner knew from the recorded files: the lock side and the sweep
+frequency from the trial's target, the lock angle and steering ratio from the configuration
+snapshot. Angles in rad, torques in N m, times in s.
 """
 
 from __future__ import annotations
@@ -29,140 +16,26 @@ from typing import Any
 import numpy as np
 
 from conditions import metrics as shared
+from conditions.metrics import (  # noqa: F401 - the analysis's names for the shared definitions
+    REBOUND_WINDOW_S,
+    RELEASE_TORQUE,
+    RESIDUAL_SAMPLES,
+    RETURN_FRACTION,
+    SETTLE_BAND,
+    dominant_frequency,
+    hysteresis_half_width,
+    release_index,
+    tracking_error,
+)
+from conditions.metrics import lock_measures as lock_metrics  # noqa: F401
+from conditions.metrics import return_measures as return_metrics  # noqa: F401
+from conditions.metrics import sweep_measures as sweep_metrics  # noqa: F401
 
-RELEASE_TORQUE = 0.05  # N m: the hand torque below which the wheel counts as released
-RETURN_FRACTION = 0.1  # conditions.metrics.return_time's default
-SETTLE_BAND = 0.02
-RESIDUAL_SAMPLES = 100
-REBOUND_WINDOW_S = 1.0
-METRIC_COLUMNS = [
-    "return_time_s", "overshoot_rad", "overshoot_ratio", "settling_time_s", "residual_angle_rad",
-    "oscillations", "wall_penetration_rad", "peak_wall_torque_nm", "rebound_rad", "restitution",
-    "wall_contacts", "hysteresis_half_width_rad", "loop_area_j", "tracking_error_peak_rad",
-    "tracking_error_rms_rad",
-]
-SWEEP_METRICS = ("hysteresis_half_width_rad", "loop_area_j")
-
-
-def release_index(target: np.ndarray | None = None, tau_hand: np.ndarray | None = None,
-                  threshold: float = RELEASE_TORQUE) -> int:
-    """Index of the release: where the target ends (let-go cue), else after the hand's last push, else 0."""
-    if target is not None:
-        finite = np.isfinite(np.asarray(target, float))
-        if finite.any() and not finite.all():
-            last = int(np.flatnonzero(finite)[-1])
-            if last + 1 < finite.size:
-                return last + 1
-    if tau_hand is not None:
-        held = np.flatnonzero(np.abs(np.nan_to_num(np.asarray(tau_hand, float))) > threshold)
-        if held.size:
-            return int(held[-1] + 1)
-    return 0
-
-
-def return_metrics(t: np.ndarray, theta: np.ndarray) -> dict[str, float]:
-    """Free-control measures of a release from theta[0] at t[0] (see the module docstring)."""
-    t = np.asarray(t, float)
-    theta = np.asarray(theta, float)
-    keys = ("return_time_s", "overshoot_rad", "overshoot_ratio", "settling_time_s", "residual_angle_rad",
-            "oscillations")
-    if theta.size < 2 or theta[0] == 0.0 or not np.isfinite(theta).all():
-        return dict.fromkeys(keys, math.nan)
-    a0 = abs(float(theta[0]))
-    side = math.copysign(1.0, float(theta[0]))
-    residual = shared.residual_angle(theta, RESIDUAL_SAMPLES)
-    overshoot = shared.overshoot(theta)
-    return {"return_time_s": shared.return_time(t, theta, RETURN_FRACTION), "overshoot_rad": overshoot,
-            "overshoot_ratio": overshoot / a0,
-            "settling_time_s": shared.settling_time(t, theta, SETTLE_BAND * a0, float(np.mean(theta[-RESIDUAL_SAMPLES:]))),
-            "residual_angle_rad": residual,
-            "oscillations": float(count_crossings(theta, SETTLE_BAND * a0, side))}
-
-
-def count_crossings(x: np.ndarray, band: float, start_side: float) -> int:
-    """Centre crossings with hysteresis: a crossing counts once x passes `band` on the far side."""
-    state, count = start_side, 0
-    beyond = np.flatnonzero(np.abs(x) > band)
-    for i in beyond:
-        if x[i] * state < 0:
-            state, count = -state, count + 1
-    return count
-
-
-def lock_metrics(t: np.ndarray, theta: np.ndarray, tau: np.ndarray, lock_angle: float, side: float,
-                 omega: np.ndarray | None = None) -> dict[str, float]:
-    """Wall measures of a lock trial on `side` (+1 counter-clockwise/left, -1 right)."""
-    t, x, tau = (np.asarray(a, float) for a in (t, theta, tau))
-    w = np.gradient(x, t) if omega is None else np.asarray(omega, float)
-    depth = side * x - lock_angle
-    contact = depth > 0
-    out = {"wall_penetration_rad": max(0.0, float(depth.max())) if depth.size else math.nan,
-           "peak_wall_torque_nm": 0.0, "rebound_rad": 0.0, "restitution": math.nan, "wall_contacts": 0.0}
-    if not contact.any():
-        return out
-    out["peak_wall_torque_nm"] = max(0.0, float(np.max(-side * tau[contact])))
-    entries = np.flatnonzero(contact[1:] & ~contact[:-1]) + 1
-    out["wall_contacts"] = float(entries.size + (1 if contact[0] else 0))
-    first_in = int(np.argmax(contact))
-    exits = np.flatnonzero(~contact[first_in:])
-    if exits.size:
-        first_out = first_in + int(exits[0])
-        v_in = abs(float(w[first_in]))
-        if first_in > 0 and v_in > 0:
-            out["restitution"] = abs(float(w[first_out])) / v_in
-        back_in = entries[entries > first_out]
-        if back_in.size and t[back_in[0]] - t[first_out] <= REBOUND_WINDOW_S:
-            out["rebound_rad"] = max(0.0, float(np.max(-depth[first_out:back_in[0]])))
-    return out
-
-
-def hysteresis_half_width(theta: np.ndarray, tau: np.ndarray) -> float:
-    """Half-width of the torque-angle loop at zero torque (conditions.metrics' definition)."""
-    return shared.hysteresis_half_width(theta, tau)
-
-
-def loop_area(theta: np.ndarray, tau: np.ndarray, cycles: float = 1.0) -> float:
-    """|closed integral of tau d(theta)| (conditions.metrics, the loop closed back to its first sample) per cycle."""
-    theta, tau = np.asarray(theta, float), np.asarray(tau, float)
-    if theta.size < 3 or cycles <= 0:
-        return math.nan
-    return shared.loop_area(np.append(theta, theta[0]), np.append(tau, tau[0])) / cycles
-
-
-def dominant_frequency(t: np.ndarray, x: np.ndarray) -> float:
-    """The frequency of the largest non-zero FFT bin of x (Hz), for sweeps without a stated frequency."""
-    t, x = np.asarray(t, float), np.asarray(x, float)
-    if t.size < 4:
-        return math.nan
-    dt = float(np.median(np.diff(t)))
-    spectrum = np.abs(np.fft.rfft(x - x.mean()))
-    freqs = np.fft.rfftfreq(x.size, dt)
-    return float(freqs[1 + int(np.argmax(spectrum[1:]))])
-
-
-def sweep_metrics(t: np.ndarray, theta: np.ndarray, tau: np.ndarray, frequency: float) -> dict[str, float]:
-    """Hysteresis half-width and loop area per cycle over the whole cycles of a sweep at `frequency`.
-
-    Whole cycles form a closed loop, so the half-width is taken on the loop closed back to its first
-    sample: a zero crossing at the seam (a sweep starting at centre) counts like any other.
-    """
-    t = np.asarray(t, float) - float(t[0])
-    n_cycles = math.floor((t[-1] + np.median(np.diff(t))) * frequency + 1e-9) if t.size > 1 else 0
-    if n_cycles < 1:
-        return {"hysteresis_half_width_rad": math.nan, "loop_area_j": math.nan}
-    keep = t < n_cycles / frequency
-    theta, tau = np.asarray(theta, float)[keep], np.asarray(tau, float)[keep]
-    return {"hysteresis_half_width_rad": hysteresis_half_width(np.append(theta, theta[0]), np.append(tau, tau[0])),
-            "loop_area_j": loop_area(theta, tau, n_cycles)}
-
-
-def tracking_error(theta: np.ndarray, theta_rw_referred: np.ndarray) -> tuple[float, float]:
-    """(peak |e|, RMS e) of e = theta - theta_rw referred to the handwheel, over the finite samples."""
-    a, b = np.asarray(theta, float), np.asarray(theta_rw_referred, float)
-    ok = np.isfinite(a) & np.isfinite(b)
-    if not ok.any():
-        return math.nan, math.nan
-    return shared.tracking_error(a[ok], b[ok])
+METRIC_COLUMNS = [name for name in shared.MEASURE_NAMES if name != "frequency_hz"]
+#: Metrics that depend on the sweep frequency: kept apart per frequency in the cells and correlations.
+SWEEP_METRICS = tuple(name for name in shared.TRIAL_MEASURES["sweep"] if name != "frequency_hz")
+#: The telemetry columns the measures read.
+MEASURE_INPUTS = ("t", "theta", "omega", "tau_cmd", "tau_hand", "target", "theta_rw")
 
 
 def trial_side(target: dict, theta: np.ndarray) -> float:
@@ -184,37 +57,18 @@ def sweep_frequency(target: dict, t: np.ndarray, theta: np.ndarray) -> float:
     return dominant_frequency(t, theta)
 
 
-def _column(telemetry: Any, name: str) -> np.ndarray | None:
-    return telemetry[name].to_numpy(float) if name in telemetry else None
-
-
 def trial_metrics(trial_type: str, telemetry: Any, target: dict, lock_angle: float | None,
                   steering_ratio: float | None = None) -> dict[str, float]:
-    """All metrics that apply to one trial (a telemetry DataFrame with the documented columns)."""
-    row = {k: math.nan for k in METRIC_COLUMNS}
-    row["frequency_hz"] = math.nan
-    t = telemetry["t"].to_numpy(float)
-    theta = telemetry["theta"].to_numpy(float)
+    """All metrics of one trial (a telemetry DataFrame with the documented columns), nan where n/a."""
+    row = dict.fromkeys(["frequency_hz", *METRIC_COLUMNS], math.nan)
+    columns = {name: telemetry[name].to_numpy(float) for name in MEASURE_INPUTS if name in telemetry}
+    t, theta = columns["t"], columns["theta"]
     if t.size < 2:
         return row
-    tau = _column(telemetry, "tau_cmd")
-    tau = np.full(t.size, math.nan) if tau is None else tau
-    theta_rw = _column(telemetry, "theta_rw")
-    if theta_rw is not None and steering_ratio:
-        row["tracking_error_peak_rad"], row["tracking_error_rms_rad"] = tracking_error(theta, steering_ratio * theta_rw)
-    if trial_type == "return":
-        start = release_index(_column(telemetry, "target"), _column(telemetry, "tau_hand"))
-        if start < t.size - 1:
-            row.update(return_metrics(t[start:], theta[start:]))
-    elif trial_type == "lock" and lock_angle:
-        side = trial_side(target, theta)
-        if side == side:
-            row.update(lock_metrics(t, theta, tau, lock_angle, side, _column(telemetry, "omega")))
-    elif trial_type == "sweep":
-        freq = sweep_frequency(target, t, theta)
-        row["frequency_hz"] = freq
-        if freq == freq and freq > 0:
-            row.update(sweep_metrics(t, theta, tau, freq))
+    side = trial_side(target, theta) if trial_type == "lock" else None
+    frequency = sweep_frequency(target, t, theta) if trial_type == "sweep" else None
+    row.update(shared.trial_measures(trial_type, columns, lock_angle=lock_angle, side=side, frequency=frequency,
+                                     steering_ratio=steering_ratio))
     return row
 
 

@@ -33,6 +33,7 @@ from typing import Any
 
 import numpy as np
 
+from conditions.metrics import profile_error
 from protocol.console import Console
 from protocol.participant import DriverModelParams, HandModel, Rater, derive_seed
 from protocol.ratings import Answer, PromptClosed, collect_ratings, from_config
@@ -86,15 +87,6 @@ def trial_seed(session_seed: int, condition: str, trial_id: str, attempt: int) -
     return derive_seed(session_seed, condition, trial_id, attempt)
 
 
-def profile_error(tau: np.ndarray, reference: np.ndarray) -> float:
-    """Normalised RMS difference of a torque trace from the reference trace on the same motion."""
-    ok = np.isfinite(tau) & np.isfinite(reference)
-    if ok.sum() < 2:
-        return math.nan
-    scale = float(np.sqrt(np.mean(reference[ok] ** 2)))
-    return float(np.sqrt(np.mean((tau[ok] - reference[ok]) ** 2)) / scale) if scale > 0 else math.nan
-
-
 def reference_torque(law, columns: Mapping[str, np.ndarray], speed_mps: float) -> np.ndarray:
     """A law's torque evaluated on recorded motion (theta, omega and the measured roadwheel current)."""
     from conditions.laws.base import LawInput
@@ -119,6 +111,7 @@ class Setup:
         self.laws = {cid: config.make_law(cid) for cid in config.conditions.ids}
         self.speed_mps = config.speed_mps
         self.lock_angle = math.radians(config.lock_angle_deg)
+        self.steering_ratio = float(self.plant_params.roadwheel.steering_ratio)
         self.trials = build_trials(self.mapping["trials"], self.lock_angle)
         self.factors, self.scale, self.allow_change = from_config(self.mapping["ratings"])
         self._reference = None
@@ -188,31 +181,33 @@ class Setup:
         return telemetry, supervisor
 
     def summarize(self, trial: Trial, columns: Mapping[str, np.ndarray]) -> dict:
-        """The trial's measures, plus for sweeps the profile's distance from the HPS reference."""
-        summary = trial.summarize(columns, self.lock_angle)
+        """The trial's measures (conditions.metrics, as in metrics.tsv), plus the sweeps' distance from HPS."""
+        summary = trial.summarize(columns, self.lock_angle, steering_ratio=self.steering_ratio)
         if isinstance(trial, SweepTrial):
             ref = reference_torque(self.reference, columns, self.speed_mps)
             summary["hps_profile_error"] = profile_error(columns["tau_law"], ref)
         return summary
 
 
+#: The rater's inputs (protocol.participant.felt_scores): (trial type, summary key, factor to its unit).
+RATER_INPUTS = {
+    "profile_error": ("sweep", "hps_profile_error", 1.0),
+    "residual_deg": ("return", "residual_angle_rad", 180.0 / math.pi),
+    "return_time_s": ("return", "return_time_s", 1.0),
+    "overshoot_deg": ("return", "overshoot_rad", 180.0 / math.pi),
+    "oscillations": ("return", "oscillations", 1.0),
+    "wall_stiffness": ("lock", "wall_stiffness_nm_per_rad", 1.0),
+}
+
+
 def rater_measures(summaries: list[tuple[str, dict]]) -> dict[str, list[float]]:
-    """The rater's inputs from a condition's (trial_type, summary) pairs."""
-    out: dict[str, list[float]] = {k: [] for k in
-                                   ("profile_error", "residual_deg", "return_time_s", "overshoot_deg",
-                                    "oscillations", "wall_stiffness")}  # fmt: skip
-
-    def num(x):
-        return math.nan if x is None else float(x)
-
+    """The rater's inputs from a condition's (trial_type, summary) pairs: one value per trial of the type."""
+    out: dict[str, list[float]] = {k: [] for k in RATER_INPUTS}
     for kind, s in summaries:
-        if kind == "return":
-            for key in ("residual_deg", "return_time_s", "overshoot_deg", "oscillations"):
-                out[key].append(num(s.get(key)))
-        elif kind == "lock":
-            out["wall_stiffness"].append(num(s.get("wall_stiffness")))
-        elif kind == "sweep":
-            out["profile_error"].append(num(s.get("hps_profile_error")))
+        for name, (trial_type, key, factor) in RATER_INPUTS.items():
+            if kind == trial_type:
+                value = s.get(key)
+                out[name].append(math.nan if value is None else float(value) * factor)
     return out
 
 

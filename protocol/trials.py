@@ -3,7 +3,9 @@
 A trial is a fixed-duration plan in trial time (seconds since the trial started): the target angle
 shown on the console (NaN when there is none), the cue to read out, the simulated participant's
 intention (`protocol.participant.HandPlan`), and the summary measures computed from the trial's
-telemetry. Trials are pure descriptions: the session runner feeds them to the control loop.
+telemetry by `conditions.metrics.trial_measures` (the one definition, which the analysis's
+metrics.tsv uses too). Trials are pure descriptions: the session runner feeds them to the control
+loop.
 
 On a real rig a person follows the instruction and the live target; with a simulated wheel the
 participant model follows the same plan. Each trial starts with the wheel at rest at centre
@@ -19,6 +21,7 @@ from functools import cached_property
 
 import numpy as np
 
+from conditions.metrics import trial_measures
 from protocol.participant import HandMode, HandPlan
 
 TRIAL_TYPES = ("familiarisation", "return", "lock", "sweep")
@@ -49,9 +52,10 @@ class Trial:
         """What a (simulated) participant intends at trial time t."""
         return HandPlan(HandMode.OFF)
 
-    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
-        """The trial's objective measures from its telemetry columns (degrees, seconds, N*m)."""
-        return {}
+    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float,
+                  steering_ratio: float | None = None) -> dict:
+        """The trial's objective measures from its telemetry columns (SI units; conditions.metrics)."""
+        return trial_measures(self.trial_type, columns, lock_angle=lock_angle, steering_ratio=steering_ratio)
 
 
 # ----------------------------------------------------------------------------- familiarisation
@@ -70,13 +74,6 @@ class Familiarisation(Trial):
         a = self.amplitude
         angle = 0.75 * a * math.sin(2 * math.pi * 0.25 * t) + 0.25 * a * math.sin(2 * math.pi * 0.7 * t)
         return HandPlan(HandMode.TRACK, angle)
-
-    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
-        theta, tau = columns["theta"], columns["tau_cmd"]
-        return {
-            "max_abs_angle_deg": float(np.max(np.abs(theta)) / DEG) if len(theta) else math.nan,
-            "rms_torque_nm": float(np.sqrt(np.mean(tau**2))) if len(tau) else math.nan,
-        }
 
 
 # ----------------------------------------------------------------------------- return (free control)
@@ -117,53 +114,6 @@ class ReturnTrial(Trial):
             return HandPlan(HandMode.OFF)
         return HandPlan(HandMode.TRACK, self.target_angle(t))
 
-    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
-        t, theta = columns["t"], columns["theta"]
-        t = t - t[0] if len(t) else t
-        after = t >= self.release_t
-        return {"release_angle_deg": self.angle / DEG, **free_return_measures(t[after], theta[after], self.angle)}
-
-
-def free_return_measures(t: np.ndarray, theta: np.ndarray, release_angle: float, band_deg: float = 2.0) -> dict:
-    """Free-control measures of a return from release_angle towards centre (paper section 4.3).
-
-    All angles are in degrees towards the release side (a residual of +3 is 3 deg short of centre).
-    angle_at_release_deg: where the wheel was when the hands came off; return_time_s: time from
-    release until |theta| first enters the band (+-band_deg) around centre; overshoot_deg: the
-    furthest excursion past centre on the other side; oscillations: centre crossings through the
-    band (a crossing counts when the angle goes from one side of the band to the other);
-    residual_deg: the mean angle over the last 10 % of the record; settling_time_s: the last time
-    the wheel was outside the band.
-    """
-    nan = math.nan
-    if len(t) < 2:
-        keys = ("angle_at_release_deg", "return_time_s", "overshoot_deg", "oscillations", "residual_deg",
-                "settling_time_s")
-        return dict.fromkeys(keys, nan)
-    side = 1.0 if release_angle >= 0 else -1.0
-    signed = side * theta / DEG  # degrees, positive on the release side
-    t = t - t[0]
-    band = band_deg
-    inside = np.abs(signed) <= band
-    first_in = np.flatnonzero(inside)
-    outside = np.flatnonzero(~inside)
-    crossings, state = 0, (1 if signed[0] > band else (-1 if signed[0] < -band else 0))
-    for value in signed:
-        now = 1 if value > band else (-1 if value < -band else 0)
-        if now and state and now != state:
-            crossings += 1
-        if now:
-            state = now
-    tail = max(1, len(t) // 10)
-    return {
-        "angle_at_release_deg": float(signed[0]),
-        "return_time_s": float(t[first_in[0]]) if len(first_in) else nan,
-        "overshoot_deg": float(max(0.0, -float(np.min(signed)))),
-        "oscillations": int(crossings),
-        "residual_deg": float(np.mean(signed[-tail:])),
-        "settling_time_s": float(t[outside[-1]]) if len(outside) else 0.0,
-    }
-
 
 # ----------------------------------------------------------------------------- lock-to-lock
 
@@ -190,31 +140,10 @@ class LockTrial(Trial):
             return HandPlan(HandMode.OFF)
         return HandPlan(HandMode.PUSH, self.side * min(t * self.ramp_speed, self.lock_angle + self.beyond))
 
-    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
-        return wall_measures(columns["theta"], columns["tau_law"], self.side, lock_angle)
-
-
-def wall_measures(theta: np.ndarray, tau: np.ndarray, side: float, lock_angle: float) -> dict:
-    """What the subject felt at one lock: contact, penetration, peak resisting torque, felt stiffness.
-
-    wall_stiffness is the least-squares slope of the resisting law torque (-side * tau) against the
-    penetration beyond the lock, over the samples past the lock [N*m/rad]; NaN without contact.
-    """
-    signed = side * np.asarray(theta)
-    resisting = -side * np.asarray(tau)
-    beyond = signed > lock_angle
-    depth = signed[beyond] - lock_angle
-    out = {
-        "contact": bool(beyond.any()),
-        "max_angle_deg": float(np.max(signed) / DEG) if len(signed) else math.nan,
-        "penetration_deg": float(np.max(depth) / DEG) if beyond.any() else 0.0,
-        "peak_wall_torque_nm": float(np.max(resisting[beyond])) if beyond.any() else math.nan,
-        "wall_stiffness": math.nan,
-    }
-    if beyond.sum() >= 5 and np.ptp(depth) > 0:
-        slope, _ = np.polyfit(depth, resisting[beyond], 1)
-        out["wall_stiffness"] = float(slope)
-    return out
+    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float,
+                  steering_ratio: float | None = None) -> dict:
+        return trial_measures(self.trial_type, columns, lock_angle=lock_angle, side=self.side,
+                              steering_ratio=steering_ratio)
 
 
 # ----------------------------------------------------------------------------- frequency sweep
@@ -237,15 +166,10 @@ class SweepTrial(Trial):
     def plan(self, t: float) -> HandPlan:
         return HandPlan(HandMode.TRACK, self.target_angle(t), predictable=True)
 
-    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float) -> dict:
-        theta, target = columns["theta"], columns["target"]
-        err = (theta - target) / DEG
-        return {
-            "frequency_hz": self.frequency_hz,
-            "tracking_rms_deg": float(np.sqrt(np.mean(err**2))) if len(err) else math.nan,
-            "tracking_peak_deg": float(np.max(np.abs(err))) if len(err) else math.nan,
-            "amplitude_reached_deg": float(np.max(np.abs(theta)) / DEG) if len(theta) else math.nan,
-        }
+    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float,
+                  steering_ratio: float | None = None) -> dict:
+        return trial_measures(self.trial_type, columns, lock_angle=lock_angle, frequency=self.frequency_hz,
+                              steering_ratio=steering_ratio)
 
 
 # ----------------------------------------------------------------------------- a condition's trial list

@@ -56,3 +56,56 @@ def test_loop_area_and_hysteresis_of_an_ellipse():
 def test_tracking_error():
     peak, rms = metrics.tracking_error(np.sin(w := 2 * math.pi * t), 0.9 * np.sin(w))
     assert peak == pytest.approx(0.1, rel=1e-4) and rms == pytest.approx(0.1 / math.sqrt(2), rel=1e-3)
+
+
+def test_tracking_error_skips_samples_that_are_not_finite():
+    a = np.array([0.0, 1.0, np.nan, 3.0])
+    b = np.array([0.0, 0.5, 2.0, np.nan])
+    assert metrics.tracking_error(a, b) == pytest.approx((0.5, math.sqrt(0.25 / 2)))
+    assert all(math.isnan(v) for v in metrics.tracking_error(a[2:3], b[2:3]))
+
+
+def test_rms_and_profile_error_of_sines():
+    w = 2 * math.pi
+    assert metrics.rms(3.0 * np.sin(w * t)) == pytest.approx(3.0 / math.sqrt(2), rel=1e-3)
+    reference = np.sin(w * t)
+    # 1.1 sin against sin: the difference is 0.1 sin, a tenth of the reference's RMS
+    assert metrics.profile_error(1.1 * reference, reference) == pytest.approx(0.1, rel=1e-9)
+    assert math.isnan(metrics.profile_error(reference, np.zeros_like(t)))
+
+
+def test_wall_stiffness_fits_the_finite_samples_past_the_lock():
+    theta = np.linspace(0.0, 1.2, 1201)
+    tau = -40.0 * np.maximum(theta - 1.0, 0.0) - 2.0 * (theta > 1.0)  # a preload and 40 N m/rad
+    tau[1150] = np.nan
+    assert metrics.wall_stiffness(theta, tau, 1.0, 1.0) == pytest.approx(40.0)
+    assert metrics.wall_stiffness(-theta, -tau, -1.0, 1.0) == pytest.approx(40.0)
+    assert math.isnan(metrics.wall_stiffness(theta, tau, 1.0, 1.197))  # three samples past the lock: too few
+
+
+def test_trial_measures_of_a_return_start_at_the_release():
+    """The release is where the target ends; before it the wheel was held at 30 deg, after it decays."""
+    time = np.arange(0.0, 3.0, 1e-3)
+    held = time < 1.0
+    a = math.radians(30)
+    theta = np.where(held, a, a * np.exp(-(time - 1.0) / 0.2))
+    target = np.where(held, a, np.nan)
+    m = metrics.trial_measures("return", {"t": time, "theta": theta, "target": target})
+    assert m["angle_at_release_rad"] == a
+    assert m["return_time_s"] == pytest.approx(0.2 * math.log(1 / metrics.RETURN_FRACTION), abs=1e-3)
+    assert m["overshoot_rad"] == 0.0 and m["oscillations"] == 0
+    assert set(m) == set(metrics.EVERY_TRIAL_MEASURES + metrics.TRIAL_MEASURES["return"])
+    # without a target the release is after the hand's last push
+    hand = np.where(held, 1.0, 0.0)
+    np.testing.assert_equal(metrics.trial_measures("return", {"t": time, "theta": theta, "tau_hand": hand}), m)
+
+
+def test_trial_measures_not_computable_are_nan():
+    short = metrics.trial_measures("lock", {"t": np.zeros(1), "theta": np.zeros(1)}, lock_angle=1.0, side=1.0)
+    assert set(short) == set(metrics.EVERY_TRIAL_MEASURES + metrics.TRIAL_MEASURES["lock"])
+    assert all(math.isnan(v) for v in short.values())
+    no_side = metrics.trial_measures("lock", {"t": t, "theta": t}, lock_angle=1.0, side=math.nan)
+    assert math.isnan(no_side["wall_penetration_rad"])
+    no_freq = metrics.trial_measures("sweep", {"t": t, "theta": np.sin(t)})
+    assert math.isnan(no_freq["frequency_hz"]) and math.isnan(no_freq["loop_area_j"])
+    assert no_freq["max_abs_angle_rad"] == pytest.approx(1.0, rel=1e-6)
