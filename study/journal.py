@@ -134,14 +134,21 @@ class Journal:
 
     One process at a time: the file is locked (flock) while open, so a second runner on the same
     session is refused. A journal whose last line is partial is refused here; resume it with
-    `Journal.open_for_resume`.
+    `Journal.open_for_resume`. One that holds no whole event (its first write was cut short) is
+    recovered the same way and then written on.
     """
 
     def __init__(self, path: Path, *, wait_s: float = 0.0) -> None:
         self.path = Path(path)
         existed = self.path.exists()
         state = self._open(wait_s)
-        if state.unterminated or state.unacknowledged:
+        if (state.unterminated or state.unacknowledged) and not state.events:
+            try:  # only a first write cut short (a full disk, a power cut): nothing to resume, start here
+                self._recover(state)
+            except BaseException:
+                self.close()
+                raise
+        elif state.unterminated or state.unacknowledged:
             self.close()
             raise StudyError(
                 f"journal {self.path} has unreadable lines {state.unacknowledged} "

@@ -296,12 +296,14 @@ class SessionExists(StudyError):
 
 
 def session_status(paths: SessionPaths) -> str:
-    """'new' (no journal, or an empty one), 'completed', 'aborted', or 'interrupted' (anything else)."""
+    """'new' (no journal, or one without a whole event), 'completed', 'aborted', or 'interrupted'."""
     from study.journal import read_journal
 
     if not paths.journal.exists() or paths.journal.stat().st_size == 0:
         return "new"
     kinds = {e.get("event") for e in read_journal(paths.journal).events}
+    if not kinds:  # its first write was cut short: the session never started, its bytes are kept
+        return "new"
     if "session_completed" in kinds:
         return "completed"
     if "session_aborted" in kinds:

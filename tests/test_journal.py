@@ -229,3 +229,14 @@ def test_disk_full_during_recovery_is_one_sentence_and_retryable(tmp_path, monke
     with Journal.open_for_resume(path) as j:
         j.append({"event": "after"})
     assert [e["event"] for e in read_journal(path).events][-1] == "after"
+
+
+def test_a_journal_whose_first_write_was_cut_short_is_recovered_and_written_on(tmp_path):
+    path = tmp_path / "j.jsonl"
+    path.write_bytes(b'{"seq":1,"time":"2026')
+    with Journal(path) as j:
+        j.append({"event": "session_started"})
+    read = read_journal(path)
+    assert [e["event"] for e in read.events] == ["journal_recovered", "session_started"]
+    assert not read.unacknowledged and path.read_bytes().startswith(b'{"seq":1,"time":"2026\n')
+    assert (tmp_path / "j.jsonl.corrupt-1").read_bytes() == b'line 1: {"seq":1,"time":"2026\n'

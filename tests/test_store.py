@@ -227,3 +227,11 @@ def test_a_folder_that_cannot_be_created_is_one_sentence(tmp_path):
         store.ensure_dir(blocker / "study")
     with pytest.raises(StudyError, match="cannot be created"):
         atomic_write_text(blocker / "study" / "t.tsv", "x\n")
+
+
+def test_a_journal_without_a_whole_event_is_a_new_session(tmp_path):
+    study = init_study(tmp_path / "s", name="s")
+    paths = create_session(study, "sub-01", 1)
+    paths.journal.write_bytes(b'{"seq":1,"time":"20')  # the first write was cut short
+    assert session_status(paths) == "new"
+    assert create_session(study, "sub-01", 1) == paths
