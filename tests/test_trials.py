@@ -118,9 +118,11 @@ def test_sweep_tracking_error_of_a_lagged_sine():
 def test_every_summary_has_its_types_measures_and_the_roadwheel_tracking_error():
     t = np.arange(0, 1, 0.001)
     theta = 0.2 * np.sin(2 * math.pi * t)
-    cols = {"t": t, "theta": theta, "theta_rw": theta / 16 - 0.001, "tau_cmd": -theta, "target": np.full_like(t, np.nan)}
+    cols = {"t": t, "theta": theta, "theta_rw": theta / 16 - 0.001, "tau_cmd": -theta,
+            "target": np.full_like(t, np.nan)}  # the roadwheel 1 mrad behind: 16 mrad at the handwheel
     for trial in build_trials(TRIALS, 120 * DEG):
         m = trial.summarize(cols, 120 * DEG, steering_ratio=16.0)
         assert set(m) == set(EVERY_TRIAL_MEASURES + TRIAL_MEASURES[trial.trial_type]), trial.trial_id
-        assert m["tracking_error_peak_rad"] == pytest.approx(0.016) and m["tracking_error_rms_rad"] == pytest.approx(0.016)
+        assert m["tracking_error_peak_rad"] == pytest.approx(0.016)
+        assert m["tracking_error_rms_rad"] == pytest.approx(0.016)
     assert math.isnan(build_trials(TRIALS, 120 * DEG)[0].summarize(cols, 120 * DEG)["tracking_error_rms_rad"])

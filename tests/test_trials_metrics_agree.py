@@ -49,8 +49,9 @@ def test_the_compared_measures_were_computed(session):
     """The comparison is not between two n/a columns: each trial type's main measures are finite."""
     _, metrics = session
     by_type = {kind: metrics[metrics["trial_type"] == kind] for kind in TRIAL_MEASURES}
-    assert by_type["return"][["angle_at_release_rad", "overshoot_rad", "residual_angle_rad", "oscillations"]].notna().all().all()
-    assert by_type["return"]["return_time_s"].notna().any()
+    returns = by_type["return"]
+    assert returns[["angle_at_release_rad", "overshoot_rad", "residual_angle_rad", "oscillations"]].notna().all().all()
+    assert returns["return_time_s"].notna().any()
     assert by_type["lock"][["wall_penetration_rad", "peak_wall_torque_nm", "wall_contacts"]].gt(0).all().all()
     assert by_type["lock"]["wall_stiffness_nm_per_rad"].notna().all()
     assert by_type["sweep"][["hysteresis_half_width_rad", "loop_area_j", "target_error_rms_rad"]].notna().all().all()
