@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
     from protocol.console import Console
     from study.config import config_from_mapping, load_config
     from study.errors import StudyError
-    from study.store import StudyPaths, atomic_write_text, ensure_dir, init_study, session_status, update_participants
+    from study.store import StudyPaths, atomic_write_text, init_study, session_status, update_participants
 
     if not 1 <= args.subjects <= 999:
         raise StudyError(f"--subjects must be between 1 and 999, got {args.subjects}")
@@ -120,18 +120,18 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     config_file = out / "study.toml"
     text = toml_dumps(demo_mapping(args.seed))
-    config_from_mapping(tomllib.loads(text), label="study.toml")  # validate before writing
+    config = config_from_mapping(tomllib.loads(text), label="study.toml")  # validate before writing
     if config_file.exists() and config_file.read_text(encoding="utf-8") != text:
         raise StudyError(f"{out} holds a demo with another configuration; choose a new --out folder")
-    ensure_dir(out)
+    # a folder of another study is refused before anything is written into it
+    init_study(out, name=config.study.name, description=config.study.description, pilot=config.study.pilot,
+               simulated=True)
     if not config_file.exists():
         atomic_write_text(config_file, text)
     started = time.perf_counter()
     console = Console()
     config = load_config(config_file)
     study = StudyPaths(out)
-    init_study(out, name=config.study.name, description=config.study.description, pilot=config.study.pilot,
-               simulated=True)
     todo = []
     for i in range(1, args.subjects + 1):
         subject = f"sub-{i:02d}"
