@@ -110,3 +110,22 @@ def test_derive_seed_is_stable():
 
     assert derive_seed("a", 1) == int.from_bytes(hashlib.sha256(b"a\x1f1").digest()[:8], "big") >> 1
     assert 0 <= derive_seed("a", 1) < 2**63
+
+
+def test_the_rater_reads_the_trial_summaries_in_its_own_units():
+    from conditions.metrics import trial_measures
+    from protocol.session import rater_measures
+
+    t = np.arange(0.0, 2.0, DT)
+    a = math.radians(30)
+    theta = np.where(t < 0.5, a, a * np.exp(-(t - 0.5) / 0.1))
+    ret = trial_measures("return", {"t": t, "theta": theta, "target": np.where(t < 0.5, a, np.nan)})
+    lock = {"wall_stiffness_nm_per_rad": 45.0, "wall_penetration_rad": 0.02}
+    sweep = {"hps_profile_error": 0.2, "loop_area_j": 1.0}
+    got = rater_measures([("familiarisation", {"max_abs_angle_rad": 0.3}), ("return", ret), ("lock", lock),
+                          ("lock", {"wall_stiffness_nm_per_rad": None}), ("sweep", sweep)])
+    assert got["residual_deg"] == [pytest.approx(math.degrees(ret["residual_angle_rad"]))]
+    assert got["overshoot_deg"] == [0.0] and got["oscillations"] == [0.0]
+    assert got["return_time_s"] == [pytest.approx(0.1 * math.log(10), abs=DT)]
+    assert got["wall_stiffness"][0] == 45.0 and math.isnan(got["wall_stiffness"][1])  # null in the journal
+    assert got["profile_error"] == [0.2]
