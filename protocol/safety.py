@@ -394,9 +394,10 @@ class SafetySupervisor:
         theta, omega = state.theta, state.omega
         if not (_isfinite(theta) and _isfinite(omega)):
             return FaultKind.BAD_STATUS, f"the status held theta={theta!r}, omega={omega!r}"
-        request = self._check_request(tau)
-        if request is not None:
-            return request
+        if not _isfinite(tau):  # as _check_request, inline: this runs every tick
+            return FaultKind.BAD_REQUEST, f"the law returned {tau!r}"
+        if tau > self._fault_tau or tau < -self._fault_tau:
+            return FaultKind.OVER_LIMIT, f"the law asked for {tau:.3g} N*m (fault limit {self._fault_tau:g})"
         if omega >= self._latch_speed or omega <= -self._latch_speed:
             return FaultKind.SPEED_RUNAWAY, f"the wheel turned at {omega:.3g} rad/s (latch {self._latch_speed:g})"
         if theta > self._cutoff or theta < -self._cutoff:
@@ -404,7 +405,7 @@ class SafetySupervisor:
         return None
 
     def _check_request(self, tau: float) -> tuple[FaultKind, str] | None:
-        """The law's request: finite and within the fault limit (checked with or without a status)."""
+        """The law's request on a tick without a status: finite and within the fault limit."""
         if not _isfinite(tau):
             return FaultKind.BAD_REQUEST, f"the law returned {tau!r}"
         if tau > self._fault_tau or tau < -self._fault_tau:
