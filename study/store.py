@@ -135,6 +135,7 @@ class StudyPaths:
 def ensure_dir(path: Path) -> Path:
     """Create a folder and any missing parents, each readable by its owner only (0700).
 
+    Each new folder's parent is fsynced, so a power cut cannot lose the folder of data already fsynced.
     Folders that already exist are left as they are (an output folder may be shared, e.g. /tmp);
     the study's own folders are made owner-only by `init_study` and `create_session`.
     """
@@ -146,12 +147,14 @@ def ensure_dir(path: Path) -> Path:
         probe = probe.parent
     for folder in reversed(missing):
         try:
-            folder.mkdir(mode=DIR_MODE)
-        except FileExistsError:
-            pass
+            try:
+                folder.mkdir(mode=DIR_MODE)
+            except FileExistsError:
+                pass
+            os.chmod(folder, DIR_MODE)  # mkdir's mode is masked by the umask
+            fsync_dir(folder.parent)  # the new folder's entry is durable before anything is written into it
         except OSError as exc:  # no permission, a file where a folder should be, a full disk
             raise StudyError(f"the folder {folder} cannot be created ({exc.strerror or exc})") from None
-        os.chmod(folder, DIR_MODE)  # mkdir's mode is masked by the umask
     return path
 
 

@@ -3,6 +3,7 @@
 import json
 import os
 import stat
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -235,3 +236,25 @@ def test_a_journal_without_a_whole_event_is_a_new_session(tmp_path):
     paths.journal.write_bytes(b'{"seq":1,"time":"20')  # the first write was cut short
     assert session_status(paths) == "new"
     assert create_session(study, "sub-01", 1) == paths
+
+
+def test_new_folders_are_made_durable_in_their_parents(tmp_path, monkeypatch):
+    synced = []
+    real = store.fsync_dir
+    monkeypatch.setattr(store, "fsync_dir", lambda path: (synced.append(Path(path)), real(path)))
+    store.ensure_dir(tmp_path / "a" / "b")
+    assert synced == [tmp_path, tmp_path / "a"]
+    synced.clear()
+    store.ensure_dir(tmp_path / "a" / "b")  # nothing new: nothing to sync
+    assert synced == []
+
+
+def test_a_folder_whose_parent_cannot_be_synced_is_one_sentence(tmp_path, monkeypatch):
+    import errno
+
+    def full(fd):
+        raise OSError(errno.EIO, "Input/output error")
+
+    monkeypatch.setattr(os, "fsync", full)
+    with pytest.raises(StudyError, match=r"cannot be created \(Input/output error\)"):
+        store.ensure_dir(tmp_path / "new")
