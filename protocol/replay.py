@@ -230,6 +230,17 @@ def check_session(session_dir: Path, *, echo=print) -> Difference | None:
     return None
 
 
+def _refuse_raw_data(out: Path) -> None:
+    """An output folder inside any subject's folder of a study, or a study folder itself, is raw data."""
+    from study.store import SUBJECT_RE
+
+    if (out / "dataset_description.json").exists():
+        raise StudyError(f"--out {out} is a study folder: replay never writes into raw data")
+    for here in [out, *out.parents]:
+        if SUBJECT_RE.match(here.name) and (here.parent / "dataset_description.json").exists():
+            raise StudyError(f"--out {out} is inside the subject folder {here}: replay never writes into raw data")
+
+
 def replay_as(session_dir: Path, condition: str, out_dir: Path, *, echo=print) -> list[Path]:
     """The recorded motion of every completed trial under another condition's law, written to out_dir."""
     from protocol.recorder import write_telemetry
@@ -242,6 +253,7 @@ def replay_as(session_dir: Path, condition: str, out_dir: Path, *, echo=print) -
     out_dir = Path(out_dir)
     if out_dir.resolve() == stored.paths.dir.resolve() or stored.paths.dir.resolve() in out_dir.resolve().parents:
         raise StudyError("--out must not be inside the session folder: replay never writes into raw data")
+    _refuse_raw_data(out_dir.resolve())
     ensure_dir(out_dir)
     written = []
     for trial in stored.trials():

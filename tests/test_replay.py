@@ -104,6 +104,8 @@ def test_replay_under_another_condition_writes_that_laws_torque(session, tmp_pat
     ([], "say what to do"),
     (["--condition", "steam", "--out", "OUT"], "is not a condition of this study"),
     (["--condition", "spring", "--out", "SESSION/inside"], "must not be inside the session folder"),
+    (["--condition", "spring", "--out", "SESSION/../../sub-02/ses-01/telemetry"], "inside the subject folder"),
+    (["--condition", "spring", "--out", "SESSION/../.."], "is a study folder"),
 ])  # fmt: skip
 def test_bad_replay_arguments_get_one_sentence(session, tmp_path, capsys, argv, message):
     argv = [a.replace("OUT", str(tmp_path / "o")).replace("SESSION", str(session)) for a in argv]
