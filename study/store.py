@@ -248,19 +248,30 @@ def atomic_write_tsv(path: Path, columns: list[str], rows: list[dict[str, Any]])
 
 
 def read_json(path: Path) -> dict:
+    """A JSON object from a file; a missing, unreadable or malformed file is one StudyError sentence."""
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
+        obj = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise StudyError(f"{path} does not exist") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise StudyError(f"{path} is not valid JSON ({exc})") from None
+    except (OSError, ValueError, RecursionError) as exc:  # a folder, no permission; an over-long number
+        raise StudyError(f"{path} cannot be read ({getattr(exc, 'strerror', None) or exc})") from None
+    if not isinstance(obj, dict):
+        raise StudyError(f"{path} does not hold a JSON object (it holds a {type(obj).__name__})")
+    return obj
 
 
 def read_tsv(path: Path):
     """A TSV as a pandas DataFrame, with n/a as missing."""
     import pandas as pd
 
-    return pd.read_csv(path, sep="\t", na_values=[NA], keep_default_na=False)
+    try:
+        return pd.read_csv(path, sep="\t", na_values=[NA], keep_default_na=False)
+    except FileNotFoundError:
+        raise StudyError(f"the table {path} does not exist") from None
+    except OSError as exc:  # a folder where the table should be, no permission, an I/O error
+        raise StudyError(f"the table {path} cannot be read ({exc.strerror or exc})") from None
 
 
 # ---------------------------------------------------------------------------------------------

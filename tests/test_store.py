@@ -258,3 +258,19 @@ def test_a_folder_whose_parent_cannot_be_synced_is_one_sentence(tmp_path, monkey
     monkeypatch.setattr(os, "fsync", full)
     with pytest.raises(StudyError, match=r"cannot be created \(Input/output error\)"):
         store.ensure_dir(tmp_path / "new")
+
+
+def test_a_json_file_that_is_not_an_object_or_is_a_folder_is_one_sentence(tmp_path):
+    listed = tmp_path / "list.json"
+    listed.write_text("[1, 2]")
+    with pytest.raises(StudyError, match="does not hold a JSON object"):
+        store.read_json(listed)
+    (tmp_path / "folder.json").mkdir()
+    with pytest.raises(StudyError, match="cannot be read"):
+        store.read_json(tmp_path / "folder.json")
+
+
+def test_a_table_that_is_a_folder_is_one_sentence(tmp_path):
+    (tmp_path / "t.tsv").mkdir()
+    with pytest.raises(StudyError, match="cannot be read"):
+        store.read_tsv(tmp_path / "t.tsv")
