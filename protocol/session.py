@@ -141,14 +141,16 @@ class Setup:
         return RealTimeClock(self.dt) if realtime else SimulatedClock(self.dt, speed=speed)
 
     def run_trial(self, driver, condition: str, trial: Trial, seed: int, clock, *, on_fault=None, watch=None,
-                  supervisor=None):
+                  supervisor=None, estop_requested=None):
         """One trial attempt through the control loop: (telemetry, supervisor).
 
         A fresh plant and supervisor (unless one is given), the wheel reset to rest at centre
         where it can be, the simulated participant's hand on a simulated wheel, soft-start
         arming, the trial's target recorded each tick, and the drive disarmed again at the end.
         The run ends early when the supervisor latches or `watch(ctx)` (the console's hook)
-        returns True. With a simulated wheel and clock this is a pure
+        returns True. `estop_requested()` is asked right after arming: an e-stop pressed while
+        the drive was arming (which the arming would otherwise clear) latches again before the
+        first tick. With a simulated wheel and clock this is a pure
         function of (configuration, condition, trial, seed): replay relies on it.
         """
         from protocol.loop import ControlLoop
@@ -172,6 +174,8 @@ class Setup:
 
         driver.arm()
         supervisor.arm(0.0)
+        if estop_requested is not None and estop_requested():
+            supervisor.estop(0.0, "operator e-stop key (pressed while arming)")
         try:
             telemetry = loop.run(trial.duration_s, on_tick=on_tick)
         finally:
@@ -502,7 +506,7 @@ class SessionRunner:
         console.estop_hook = estop_now
         try:
             telemetry, _ = self.setup.run_trial(driver, condition, trial, seed, clock, supervisor=supervisor,
-                                                watch=watch)
+                                                watch=watch, estop_requested=lambda: "estop" in action)
         finally:
             console.estop_hook = None
         columns = telemetry.to_columns()
