@@ -36,6 +36,10 @@ class FaultKind(enum.StrEnum):
     LOOP_ERROR = "loop_error"  # the control loop stopped on an exception or a signal
 
 
+#: The longest host deadline allowed: the CAN device's own watchdog time (5 periods).
+MAX_DEADLINE_TICKS = 5
+
+
 @dataclass(frozen=True, slots=True)
 class FaultEvent:
     """One latched fault: the tick time [s], its kind and a sentence for the journal."""
@@ -88,6 +92,11 @@ class SafetyLimits:
         ticks = self.deadline_ticks
         if not (isinstance(ticks, int) and not isinstance(ticks, bool) and ticks >= 1):
             raise ParameterError(f"safety.deadline_ticks must be a whole number >= 1, got {ticks!r}")
+        if ticks > MAX_DEADLINE_TICKS:
+            raise ParameterError(
+                f"safety.deadline_ticks must be at most {MAX_DEADLINE_TICKS} (the device watchdog's 5 ms: a "
+                f"longer deadline would let the wheel run on a stale status), got {ticks}"
+            )
         if self.fault_torque_nm < self.max_torque_nm:
             raise ParameterError(
                 f"safety.fault_torque_nm ({self.fault_torque_nm}) must be at least "

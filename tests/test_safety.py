@@ -307,6 +307,7 @@ def test_limits_round_trip_and_defaults():
         ({"soft_start_s": True}, "safety.soft_start_s must be"),
         ({"deadline_ticks": 0}, "safety.deadline_ticks must be a whole number >= 1"),
         ({"deadline_ticks": 2.5}, "safety.deadline_ticks must be a whole number >= 1"),
+        ({"deadline_ticks": 6}, "safety.deadline_ticks must be at most 5"),
         ({"max_torque_nm": 35}, "safety.fault_torque_nm (30.0) must be at least safety.max_torque_nm"),
         ({"latch_speed_rad_s": 5}, "safety.latch_speed_rad_s (5) must be greater than"),
         ({"soft_start_threshold_nm": 9}, "safety.soft_start_threshold_nm (9) must be below"),
