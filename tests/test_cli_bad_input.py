@@ -45,3 +45,10 @@ def test_bad_paths_are_one_sentence(places, capsys, argv, message):
     err = capsys.readouterr().err
     assert message in err and "Traceback" not in err and err.count("\n") == 1, err
     assert sorted(p.name for p in (places / "other").iterdir()) == ["dataset_description.json"]
+
+
+@pytest.mark.parametrize("command", [["power", "--n", "6", "--sims", "10"], ["analyze", "--ratings", "x.tsv", "--out", "o"]])
+def test_a_negative_seed_is_one_sentence(capsys, command):
+    assert main([*command, "--seed", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert "--seed must be a whole number >= 0, got -1" in err and "Traceback" not in err

@@ -30,6 +30,8 @@ def run(args: argparse.Namespace) -> int:
         raise StudyError("give either a study folder (DATA_DIR) or --ratings FILE, not both or neither")
     if args.scale and not args.scale[0] < args.scale[1]:
         raise StudyError(f"--scale {args.scale[0]:g} {args.scale[1]:g}: the minimum must be below the maximum")
+    if args.seed < 0:  # numpy's generators take no negative seed
+        raise StudyError(f"--seed must be a whole number >= 0, got {args.seed}")
     scale = tuple(args.scale) if args.scale else None
     options = dict(scale=scale, conditions=args.conditions, factors=args.factors, method=args.method,
                    seed=args.seed, echo=print)

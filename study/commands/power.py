@@ -60,6 +60,8 @@ def run(args: argparse.Namespace) -> int:
     from study.errors import StudyError
     from study.store import atomic_write_bytes, atomic_write_tsv
 
+    if args.seed < 0:  # numpy's generators take no negative seed
+        raise StudyError(f"--seed must be a whole number >= 0, got {args.seed}")
     design = PowerDesign(n_values=tuple(args.n), effects=tuple(args.effect), k=args.k,
                          conditions=tuple(args.conditions or ()), sims=args.sims, alpha=args.alpha,
                          scale=(args.scale[0], args.scale[1]), points_per_sd=args.points_per_sd,
