@@ -470,5 +470,8 @@ def read_telemetry(path: Path):
         raise StudyError(f"the telemetry file {path} cannot be read ({exc})") from None
     frame = table.to_pandas()
     raw = (table.schema.metadata or {}).get(b"steerfeel")
-    frame.attrs["metadata"] = json.loads(raw) if raw else {}
+    try:
+        frame.attrs["metadata"] = json.loads(raw) if raw else {}
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise StudyError(f"the metadata of the telemetry file {path} is not valid JSON ({exc})") from None
     return frame

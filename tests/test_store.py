@@ -274,3 +274,14 @@ def test_a_table_that_is_a_folder_is_one_sentence(tmp_path):
     (tmp_path / "t.tsv").mkdir()
     with pytest.raises(StudyError, match="cannot be read"):
         store.read_tsv(tmp_path / "t.tsv")
+
+
+def test_telemetry_whose_metadata_is_damaged_is_one_sentence(tmp_path):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    path = tmp_path / "t.parquet"
+    table = pa.table({"t": [0.0, 0.001]}).replace_schema_metadata({b"steerfeel": b'{"participant_id": "sub-0'})
+    pq.write_table(table, path)
+    with pytest.raises(StudyError, match="metadata .* is not valid JSON"):
+        store.read_telemetry(path)
