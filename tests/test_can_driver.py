@@ -124,6 +124,7 @@ def test_raw_log_written_and_readable(tmp_path, ext):
     *_, cmd, closing = [m for m in frames if m.arbitration_id == pf.COMMAND_ID]
     assert pf.decode(cmd.arbitration_id, bytes(cmd.data)).torque == pytest.approx(0.5)
     assert pf.decode(closing.arbitration_id, bytes(closing.data)).torque == 0.0  # close() zeroes
+    assert path.stat().st_mode & 0o777 == 0o600  # study files are readable by their owner only
 
 
 def test_raw_log_never_overwrites(tmp_path):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import functools
+import os
 import threading
 import uuid
 from pathlib import Path
@@ -139,6 +140,21 @@ def free_log_path(path: Path) -> Path:
         n += 1
 
 
+def _create_private(path: Path) -> Path:
+    """Create the first free log path (`free_log_path`) exclusively, readable by its owner only.
+
+    O_EXCL closes the race between finding a free name and opening it; the writer then opens
+    the empty file, which keeps its 0600 mode.
+    """
+    while True:
+        candidate = free_log_path(path)
+        try:
+            os.close(os.open(candidate, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600))
+            return candidate
+        except FileExistsError:
+            continue
+
+
 @functools.lru_cache(maxsize=64)
 def _log_channel(channel: str) -> int | None:
     """A channel name as the log formats store it (can0 -> 0, PCAN_USBBUS1 -> 1); None (the default
@@ -161,9 +177,9 @@ class RawLog:
         suffix = Path(path).suffix.lstrip(".").lower()
         if suffix not in LOG_EXTENSIONS:
             raise StudyError(f"raw CAN logs are .blf, .asc or .log files, not {Path(path).name!r}.")
-        self.path = free_log_path(Path(path))
         try:
-            self.path.parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+            Path(path).parent.mkdir(parents=True, exist_ok=True, mode=0o700)
+            self.path = _create_private(Path(path))
             self._writer = can.Logger(str(self.path))
         except OSError as exc:
             raise StudyError(f"cannot write the raw CAN log {self.path}: {exc.strerror or exc}.") from None
