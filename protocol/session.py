@@ -432,6 +432,8 @@ class SessionRunner:
         failures = 0
         while True:
             attempt = attempts.get(key, 0) + 1
+            while self.paths.telemetry_file(condition, trial.trial_id, attempt).exists():
+                attempt += 1  # a file the journal does not account for (an unreadable line): never reuse it
             status, reason, summary = self._run_trial(plan, condition, code, block, trial, attempt, index, total)
             if status == "declined":  # the operator did not start it: no attempt was made
                 self._paused()
