@@ -157,6 +157,12 @@ def _hyst(run: Run, torque: str) -> float:
     return metrics.hysteresis_half_width(run.part("theta"), run.part(torque))
 
 
+def _amplitude_ratio(run: Run) -> float:
+    """Peak roadwheel angle over peak commanded angle (theta_hw / N): 1 when the roadwheel follows."""
+    command = np.max(np.abs(run.part("theta"))) / run.result.steering_ratio
+    return float(np.max(np.abs(run.part("theta_rw"))) / command)
+
+
 def numbers(runs: PaperRuns) -> dict[str, Any]:
     """paper.json: our numbers, each with the motion it was measured at."""
     tr = runs.tracking["contact"]
@@ -187,6 +193,8 @@ def numbers(runs: PaperRuns) -> dict[str, Any]:
         "tracking_error_no_contact_rad": round(peak_nc, 5),
         "tracking_error_no_contact_rms_rad": round(rms_nc, 5),
         "tracking_error_handwheel_frame_rad": round(peak * n, 5),
+        "tracking_amplitude_ratio": round(_amplitude_ratio(tr), 4),
+        "tracking_amplitude_ratio_no_contact": round(_amplitude_ratio(nc), 4),
         "hysteresis_deg": {law: _deg(_hyst(r, "tau_law")) for law, r in comp.items()},
         "hysteresis_felt_deg": {law: _deg(_hyst(r, "tau_hand")) for law, r in comp.items()},
         "hysteresis_by_frequency_deg": {
@@ -210,6 +218,7 @@ def numbers(runs: PaperRuns) -> dict[str, Any]:
             "tracking_error_rad": f"{tr.motion}, current-based, tyre contact at {tr.result.speed * 3.6:g} km/h; "
                                   "peak of theta_hw/N - delta (roadwheel frame) after the first cycle",
             "tracking_error_no_contact_rad": f"{nc.motion}, tyre contact off",
+            "tracking_amplitude_ratio": "the same runs (with and without tyre contact): peak |delta| over peak |theta_hw|/N",
             "hysteresis_deg": f"{comp['current_based'].motion}, half-width at zero handwheel-motor torque, after the first cycle",
             "hysteresis_felt_deg": f"{comp['current_based'].motion}, half-width at zero hand torque (law plus handwheel dynamics)",
             "hysteresis_by_frequency_deg": f"sine +-{SWEEP_AMPLITUDE / DEG:.0f} deg, second cycle, zero hand torque",
@@ -238,6 +247,10 @@ def claims(nums: dict[str, Any]) -> list[dict[str, str]]:
          "ours": f"{nums['tracking_error_rad']:.3f} rad peak, {nums['tracking_error_rms_rad']:.3f} rms (roadwheel frame); "
                  f"{nums['tracking_error_no_contact_rad']:.3f} without tyre contact",
          "verdict": verdict(0.03 <= nums["tracking_error_rad"] <= 0.09)},
+        {"figure": "8", "claim": "a good position tracking is achieved (the roadwheel follows the handwheel)",
+         "ours": f"the roadwheel reaches {100 * nums['tracking_amplitude_ratio']:.0f} % of the commanded angle under "
+                 f"tyre load ({100 * nums['tracking_amplitude_ratio_no_contact']:.0f} % without), peak over peak",
+         "verdict": verdict(nums["tracking_amplitude_ratio"] >= 0.9)},
         {"figure": "9", "claim": "rectangular profile without tyre contact",
          "ours": f"rectangularity {nums['rectangularity_no_contact']:.2f} (1 = rectangle; {nums['rectangularity_contact']:.2f} with contact)",
          "verdict": verdict(nums["rectangularity_no_contact"] > 0.85)},
