@@ -47,3 +47,16 @@ def test_shipped_study_uses_the_fitted_gain():
 def test_bad_fitting_motion_is_refused():
     with pytest.raises(ParameterError, match="fitting motion"):
         fit_feel_gain(PLANT, frequency_hz=0.0)
+
+
+def test_shipped_study_roadwheel_follows_the_handwheel():
+    """The study's rig meets the paper's first requirement (position tracking) under tyre load."""
+    config = load_config(None)
+    plant = config.plant_params()
+    law = make_law("current_based", config.to_mapping()["conditions"]["current_based"], walls=config.wall_params())
+    r = simulate(law, plant, duration=10.0, motion=MOTION)
+    steady = slice(5000, None)  # the second cycle
+    ratio = np.max(np.abs(r.theta_rw[steady])) / (np.max(np.abs(r.theta[steady])) / r.steering_ratio)
+    assert ratio >= 0.9
+    paper = simulate(law, PLANT, duration=10.0, motion=MOTION)  # the paper's gains, for contrast
+    assert np.max(np.abs(paper.theta_rw[steady])) / (np.max(np.abs(paper.theta[steady])) / paper.steering_ratio) < 0.5
