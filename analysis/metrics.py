@@ -142,14 +142,21 @@ def metric_rating_correlations(metrics, ratings):
     if cells.empty or ratings.empty:
         return pd.DataFrame(columns=columns)
     r = ratings.dropna(subset=["rating"]).groupby(["participant_id", "condition", "factor"], as_index=False)["rating"].mean()
+    keys = ["participant_id", "condition"]
+    # one table of subject x condition cells: a column per metric and per factor, joined once
+    values = cells.pivot_table(index=keys, columns="metric", values="value", aggfunc="first", sort=False, dropna=False)
+    scores = r.pivot_table(index=keys, columns="factor", values="rating", aggfunc="first", sort=False, dropna=False)
+    scores.columns = [("rating", f) for f in scores.columns]  # never clashes with a metric's name
+    joined = values.join(scores, how="inner")
     rows = []
-    for metric, m in cells.groupby("metric", sort=False):
-        for factor, f in r.groupby("factor", sort=False):
-            joined = m.merge(f, on=["participant_id", "condition"])
-            n = len(joined)
+    for metric in cells["metric"].unique():
+        for factor in r["factor"].unique():
+            factor_col = ("rating", factor)
+            pair = joined[[metric, factor_col]].dropna()
+            n = len(pair)
             rho = p = math.nan
-            if n >= 3 and joined["value"].nunique() > 1 and joined["rating"].nunique() > 1:
-                res = spearmanr(joined["value"], joined["rating"])
+            if n >= 3 and pair[metric].nunique() > 1 and pair[factor_col].nunique() > 1:
+                res = spearmanr(pair[metric], pair[factor_col])
                 rho, p = float(res.statistic), float(res.pvalue)
             rows.append({"metric": metric, "factor": factor, "n": n, "rho": rho, "p": p})
     return pd.DataFrame(rows, columns=columns)
