@@ -268,12 +268,12 @@ def analyze_ratings(path: Path, out: Path, *, scale: tuple[float, float] | None 
                     seed: int = 0, echo: Callable[[str], None] = print) -> AnalysisResult:
     """A ratings table alone (TSV or CSV) -> stats, figures and report in `out`."""
     from analysis.ratings import load_ratings_table
-    from analysis.tidy import truthy
+    from analysis.tidy import table_scale, truthy
 
     path = Path(path)
     table = load_ratings_table(path)
     target = check_out_dir(out, [path])
     simulated = "simulated" in table and bool(table["simulated"].map(truthy).any())
-    return _analyse(table, target, scale=scale, conditions=conditions, factors=factors, method=method, seed=seed,
-                    source=f"ratings table {path.name}", title=f"Steering-feel ratings: {path.name}",
-                    simulated=simulated, echo=echo)
+    return _analyse(table, target, scale=scale or table_scale(table), conditions=conditions, factors=factors,
+                    method=method, seed=seed, source=f"ratings table {path.name}",
+                    title=f"Steering-feel ratings: {path.name}", simulated=simulated, echo=echo)

@@ -130,9 +130,13 @@ def table_scale(ratings) -> tuple[float, float] | None:
     if not {"scale_min", "scale_max"} <= set(ratings.columns):
         return None
     lo, hi = ratings["scale_min"].dropna().unique(), ratings["scale_max"].dropna().unique()
-    if len(lo) == 1 and len(hi) == 1 and float(lo[0]) < float(hi[0]):
-        return float(lo[0]), float(hi[0])
-    return None
+    if len(lo) != 1 or len(hi) != 1:
+        return None
+    try:
+        low, high = float(lo[0]), float(hi[0])
+    except (TypeError, ValueError):  # a hand-made table's column that holds no number states no scale
+        return None
+    return (low, high) if low < high else None
 
 
 def config_lock_angle(config: dict) -> float | None:

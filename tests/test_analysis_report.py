@@ -139,6 +139,29 @@ def test_ratings_table_alone_reports_problems_and_exclusions(tmp_path, suffix, s
     assert (result.out / "evaluation_chart.svg").is_file() and not (result.out / "metrics.tsv").exists()
 
 
+def test_a_ratings_table_alone_is_checked_against_its_own_scale_columns(tmp_path):
+    table = tmp_path / "ratings.tsv"
+    rows = _ratings_rows()
+    rows[0][4] = "12"  # outside the 1-10 scale the table itself states
+    lines = ["participant_id\tsession\tcondition\tfactor\trating\tscale_min\tscale_max"]
+    lines += ["\t".join(r + ["1", "10"]) for r in rows]
+    table.write_text("\n".join(lines) + "\n")
+    result = analyze_ratings(table, tmp_path / "out", echo=lambda line: None)
+    stats = json.loads((result.out / "stats.json").read_text())
+    assert stats["scale"] == [1, 10]
+    assert any("12" in p and "outside the scale" in p for p in stats["problems"])
+    assert {(e["participant_id"], e["factor"]) for e in stats["excluded"]} == {(rows[0][0], rows[0][3])}
+
+
+def test_a_scale_column_without_a_number_states_no_scale(tmp_path):
+    table = tmp_path / "ratings.tsv"
+    lines = ["participant_id\tsession\tcondition\tfactor\trating\tscale_min\tscale_max"]
+    lines += ["\t".join(r + ["low", "10"]) for r in _ratings_rows()]
+    table.write_text("\n".join(lines) + "\n")
+    result = analyze_ratings(table, tmp_path / "out", echo=lambda line: None)
+    assert json.loads((result.out / "stats.json").read_text())["scale"] is None
+
+
 def test_simulated_column_in_a_ratings_table_sets_the_banner(tmp_path):
     table = tmp_path / "ratings.tsv"
     lines = ["participant_id\tsession\tcondition\tfactor\trating\tsimulated"]
