@@ -55,7 +55,7 @@ def _is_study(path: Path) -> bool:
         p.is_dir() and SUBJECT_DIR.match(p.name) for p in path.iterdir())
 
 
-def check_out_dir(out: Path, protected: list[Path]) -> Path:
+def check_out_dir(out: Path, protected: list[Path], hint: str = "the default is <study>/derivatives/analysis") -> Path:
     """The output folder, refused when it is raw data: a study folder itself or inside a subject's folder."""
     out = Path(out).expanduser().resolve()
     if out.exists() and not out.is_dir():
@@ -63,10 +63,9 @@ def check_out_dir(out: Path, protected: list[Path]) -> Path:
     for here in [out, *out.parents]:
         if SUBJECT_DIR.match(here.name) and (here.parent / "dataset_description.json").exists():
             raise StudyError(f"the output {out} is inside the subject folder {here}; choose a folder outside "
-                             "the raw data (the default is <study>/derivatives/analysis)")
+                             f"the raw data ({hint})")
     if out.is_dir() and _is_study(out):
-        raise StudyError(f"the output {out} is a study folder; choose another (the default is "
-                         "<study>/derivatives/analysis)")
+        raise StudyError(f"the output {out} is a study folder; choose another ({hint})")
     for p in protected:
         if p.resolve().parent == out and p.name in OUTPUT_NAMES:
             raise StudyError(f"the analysis would overwrite its input {p} (an output has that name); "

@@ -47,6 +47,18 @@ def test_bad_paths_are_one_sentence(places, capsys, argv, message):
     assert sorted(p.name for p in (places / "other").iterdir()) == ["dataset_description.json"]
 
 
+@pytest.mark.parametrize("command", [["paper", "--quick"], ["power", "--n", "6", "--sims", "10"]])
+def test_paper_and_power_never_write_into_a_study_or_subject_folder(places, capsys, command):
+    session = places / "other" / "sub-01" / "ses-01"
+    session.mkdir(parents=True)
+    for out, message in ((places / "other", "is a study folder"), (session, "is inside the subject folder")):
+        assert main([*command, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert message in err and "Traceback" not in err and err.count("\n") == 1, err
+    assert sorted(p.name for p in (places / "other").iterdir()) == ["dataset_description.json", "sub-01"]
+    assert list(session.iterdir()) == []
+
+
 @pytest.mark.parametrize("command", [["power", "--n", "6", "--sims", "10"], ["analyze", "--ratings", "x.tsv", "--out", "o"]])
 def test_a_negative_seed_is_one_sentence(capsys, command):
     assert main([*command, "--seed", "-1"]) == 2

@@ -20,9 +20,12 @@ def run(args: argparse.Namespace) -> int:
 
     from study.errors import StudyError
 
+    from analysis.analyze import check_out_dir
+
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise StudyError(f"--out {out} exists and is not a folder.")
+    check_out_dir(out, [], hint="for example <study>/derivatives/paper")  # never into raw data
     plant = None
     if args.config:
         from study.config import load_config

@@ -72,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
         out = Path(args.out)
         if out.exists() and not out.is_dir():
             raise StudyError(f"--out {out} exists and is not a folder")
+        from analysis.analyze import check_out_dir
+
+        check_out_dir(out, [], hint="for example <study>/derivatives/power")  # never into raw data
         files = {"tsv": out / "power.tsv", "png": out / "power.png"}
         existing = [str(p) for p in files.values() if p.exists()]
         if existing and not args.force:
