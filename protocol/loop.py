@@ -124,8 +124,8 @@ class ControlLoop:
                     telemetry.ended_early = True
                     break
         except BaseException as exc:
-            self.supervisor.trip(ctx.t, FaultKind.LOOP_ERROR,
-                                 f"the control loop stopped: {type(exc).__name__}: {exc}")
+            why = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__  # a bare Ctrl-C has no text
+            self.supervisor.trip(ctx.t, FaultKind.LOOP_ERROR, f"the control loop stopped: {why}")
             raise
         finally:
             self._zero()

@@ -159,6 +159,8 @@ def test_exception_or_interrupt_in_the_callback_zeroes_torque(error):
         loop.run(1.0, on_tick=script)
     assert wheel.motor_torque == 0.0
     assert sup.latched.kind == FaultKind.LOOP_ERROR and events == [sup.latched]
+    expected = {"RuntimeError": "RuntimeError: script bug", "KeyboardInterrupt": "KeyboardInterrupt"}
+    assert sup.latched.detail == "the control loop stopped: " + expected[type(error).__name__]
     assert sup.limit(1.0, -1.0, wheel.read()) == 0.0  # latched until the operator re-arms
 
 
