@@ -379,6 +379,11 @@ class SessionRunner:
         if started.get("driver") not in (None, self.request.handwheel):
             raise StudyError(f"{self.paths.subject} {self.paths.session} was started with --handwheel "
                              f"{started['driver']}; resume it on the same handwheel")
+        was_simulated = started.get("simulated_handwheel")
+        if was_simulated is not None and bool(was_simulated) != bool(self.driver.simulated):
+            kind = "a simulated" if was_simulated else "a real"
+            raise StudyError(f"{self.paths.subject} {self.paths.session} was started on {kind} handwheel; resume it "
+                             "on the same kind (a session never mixes real and simulated trials)")
         if self.request.order is not None and list(self.request.order) != list(started["order"]):
             raise StudyError("--order cannot change the order of a session that has started; it keeps "
                              f"{','.join(started['order'])}")

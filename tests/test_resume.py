@@ -211,3 +211,24 @@ def test_resume_must_keep_the_participant_and_the_handwheel(tmp_path, monkeypatc
         run(study, config, participant="human")
     with pytest.raises(StudyError, match="resume it on the same handwheel"):
         run(study, config, handwheel="can", driver_options={"interface": "virtual"})
+
+
+def test_a_session_started_on_a_real_wheel_does_not_resume_on_the_simulated_device(tmp_path):
+    from study.errors import StudyError
+
+    from protocol.session import RunRequest, run_session
+    from test_session_support import ScriptedConsole
+
+    study, config = tmp_path / "study", write_config(tmp_path)
+
+    def start(bus: dict) -> None:
+        request = RunRequest(subject="sub-01", study_dir=study, config_path=config, participant="human",
+                             handwheel="can", driver_options=bus, speed=1.0)
+        run_session(request, ScriptedConsole())
+
+    with pytest.raises(StudyError, match="cannot open CAN interface"):  # no such bus: it stops at connect
+        start({"interface": "socketcan", "channel": "steerfeel-absent0"})
+    assert events(study)[0]["simulated_handwheel"] is False
+    with pytest.raises(StudyError, match="was started on a real handwheel"):
+        start({"interface": "virtual"})
+    assert [e["event"] for e in events(study)] == ["session_started"]  # nothing simulated joined the real session
