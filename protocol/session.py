@@ -410,6 +410,8 @@ class SessionRunner:
                 if self.request.handwheel == "can":
                     ensure_dir(self.paths.can_log_dir)
                 self.driver.connect()
+                # what only a connected driver knows (the raw log's path, the device's heartbeat)
+                self.log("driver_connected", settings=self.driver.settings())
                 for block, condition in enumerate(plan.order, start=1):
                     code = plan.codes[condition]
                     finished = done["trials"].setdefault(condition, set())

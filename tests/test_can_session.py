@@ -41,6 +41,17 @@ def test_the_session_logged_its_raw_frames(can_session):
     assert max(abs(s.angle) for s in statuses) > 0.3  # the trials really turned the wheel (30 deg returns)
 
 
+def test_the_journal_records_the_connected_drivers_settings(can_session):
+    """session.json is written before the bus opens; the journal holds what only a connected driver knows."""
+    study, _ = can_session
+    connected = [e for e in events(study) if e["event"] == "driver_connected"]
+    assert len(connected) == 1
+    settings = connected[0]["settings"]
+    assert settings["raw_log"].endswith("sub-01_ses-01_can.blf")
+    assert settings["profile_version"] == pf.PROFILE_VERSION
+    assert settings["simulated_device"]["watchdog_ms"] == pytest.approx(5.0)
+
+
 def test_telemetry_angles_are_on_the_profile_grid(can_session):
     study, _ = can_session
     files = sorted((study / "sub-01" / "ses-01" / "telemetry").glob("*.parquet"))
