@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from conditions.closed_loop import simulate
+from conditions.metrics import profile_error
 from conditions.errors import ParameterError
 from conditions.laws import make_law
 from conditions.motions import Sine
@@ -36,14 +37,6 @@ class FeelGainFit:
     error_after: float  # at the fitted G_feel
     reference: str
     motion: str
-
-
-def relative_rms(x: np.ndarray, reference: np.ndarray) -> float:
-    """RMS of x - reference over the RMS of the reference."""
-    scale = float(np.sqrt(np.mean(reference**2)))
-    if scale == 0.0:
-        raise ParameterError("the reference feel is zero on the fitting motion: nothing to match")
-    return float(np.sqrt(np.mean((x - reference) ** 2)) / scale)
 
 
 def fit_feel_gain(
@@ -75,10 +68,13 @@ def fit_feel_gain(
         raise ParameterError("the current-based feel does not depend on G_feel on this motion")
     g = max(0.0, float(np.dot(target - at0, slope)) / denom)
     configured = float(base.get("g_feel", 1.0))
+    error_before, error_after = profile_error(at0 + configured * slope, target), profile_error(at0 + g * slope, target)
+    if math.isnan(error_after):
+        raise ParameterError("the reference feel is zero on the fitting motion: nothing to match")
     return FeelGainFit(
         g_feel=g,
-        error_before=relative_rms(at0 + configured * slope, target),
-        error_after=relative_rms(at0 + g * slope, target),
+        error_before=error_before,
+        error_after=error_after,
         reference=reference,
         motion=f"sine +-{math.degrees(amplitude):.0f} deg at {frequency_hz:g} Hz, {cycles} cycles",
     )

@@ -10,7 +10,8 @@ from conditions.errors import ParameterError
 from conditions.laws import make_law
 from conditions.motions import Sine
 from conditions.params import plant_params_from_mapping
-from conditions.tuning import fit_feel_gain, relative_rms
+from conditions.metrics import profile_error
+from conditions.tuning import fit_feel_gain
 from study.config import load_config
 
 PLANT = plant_params_from_mapping({})
@@ -30,10 +31,10 @@ def test_felt_torque_is_affine_in_the_feel_gain():
 def test_fitted_gain_is_the_least_squares_minimum():
     fit = fit_feel_gain(PLANT)
     reference = simulate(make_law("hps"), PLANT, duration=10.0, motion=MOTION).tau_hand
-    at_fit = relative_rms(felt(fit.g_feel), reference)
+    at_fit = profile_error(felt(fit.g_feel), reference)
     assert at_fit == pytest.approx(fit.error_after, rel=1e-9)
     for dg in (-0.05, 0.05):
-        assert relative_rms(felt(fit.g_feel + dg), reference) > at_fit
+        assert profile_error(felt(fit.g_feel + dg), reference) > at_fit
     assert fit.error_after < fit.error_before
 
 
