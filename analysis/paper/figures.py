@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from analysis.paper.scenarios import DEG, PaperRuns, Run
+from analysis.paper.scenarios import DEG, PaperRuns, Run, hysteresis
 from study.store import atomic_write_bytes
 
 COLOURS = {"spring": "#8b1a1a", "torque_map": "#2e7d32", "current_based": "#1f4e9e", "hps": "#6d6d6d"}
@@ -98,11 +98,9 @@ def fig14(runs: PaperRuns) -> Figure:
     for f, run in runs.frequency["current_based"].items():
         _profile(ax, run, "tau_hand", f"{f:g} Hz")
     ax.legend(fontsize=8)
-    from conditions.metrics import hysteresis_half_width
-
     for law, by_f in runs.frequency.items():
         fs = sorted(by_f)
-        h = [math.degrees(hysteresis_half_width(by_f[f].part("theta"), by_f[f].part("tau_hand"))) for f in fs]
+        h = [math.degrees(hysteresis(by_f[f], "tau_hand")) for f in fs]
         ax2.semilogx(fs, h, "o-", label=LABELS[law], color=COLOURS[law])
     ax2.set_xlabel("handwheel frequency [Hz]")
     ax2.set_ylabel("hysteresis half-width, felt torque [deg]")

@@ -153,7 +153,8 @@ def _deg(x: float) -> float:
     return round(math.degrees(x), 3) if math.isfinite(x) else math.nan
 
 
-def _hyst(run: Run, torque: str) -> float:
+def hysteresis(run: Run, torque: str) -> float:
+    """Hysteresis half-width [rad] of the run's analysed part against `torque` ("tau_law" or "tau_hand")."""
     return metrics.hysteresis_half_width(run.part("theta"), run.part(torque))
 
 
@@ -195,10 +196,10 @@ def numbers(runs: PaperRuns) -> dict[str, Any]:
         "tracking_error_handwheel_frame_rad": round(peak * n, 5),
         "tracking_amplitude_ratio": round(_amplitude_ratio(tr), 4),
         "tracking_amplitude_ratio_no_contact": round(_amplitude_ratio(nc), 4),
-        "hysteresis_deg": {law: _deg(_hyst(r, "tau_law")) for law, r in comp.items()},
-        "hysteresis_felt_deg": {law: _deg(_hyst(r, "tau_hand")) for law, r in comp.items()},
+        "hysteresis_deg": {law: _deg(hysteresis(r, "tau_law")) for law, r in comp.items()},
+        "hysteresis_felt_deg": {law: _deg(hysteresis(r, "tau_hand")) for law, r in comp.items()},
         "hysteresis_by_frequency_deg": {
-            law: {f"{f:g}": _deg(_hyst(r, "tau_hand")) for f, r in runs_f.items()} for law, runs_f in sweep.items()
+            law: {f"{f:g}": _deg(hysteresis(r, "tau_hand")) for f, r in runs_f.items()} for law, runs_f in sweep.items()
         },
         "rectangularity_no_contact": round(metrics.rectangularity(prof["fig09"].part("theta"), prof["fig09"].part("tau_law")), 4),
         "rectangularity_contact": round(metrics.rectangularity(prof["fig10"].part("theta"), prof["fig10"].part("tau_law")), 4),
