@@ -37,19 +37,6 @@ class AnalysisResult:
         self.report = self.out / "report.html"
 
 
-def plain(value: Any) -> Any:
-    """JSON-safe copy: numpy scalars to Python, NaN and infinities to None."""
-    if isinstance(value, dict):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
-    if hasattr(value, "item") and not isinstance(value, (str, bytes)):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def _is_study(path: Path) -> bool:
     return (path / "dataset_description.json").exists() or any(
         p.is_dir() and SUBJECT_DIR.match(p.name) for p in path.iterdir())
@@ -184,7 +171,6 @@ def _analyse(ratings: Any, out: Path, *, scale, conditions, factors, method: str
     from study.store import atomic_write_bytes, atomic_write_text, ensure_dir
 
     check, summary, desc = _stats(ratings, scale, conditions, factors, method, seed)
-    summary = plain(summary)
     read_problems = list(study.problems) if study is not None else []  # session files, then telemetry
     summary["simulated"] = simulated
     summary["source"] = source
