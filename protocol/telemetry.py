@@ -81,12 +81,7 @@ class TrialTelemetry:
 
     def to_columns(self) -> dict[str, np.ndarray]:
         """Every column as a numpy array, in COLUMNS order (integers for faults and safety)."""
-        table = np.frombuffer(self._rows, dtype=np.float64).reshape(-1, NCOLS)
-        out: dict[str, np.ndarray] = {}
-        for i, name in enumerate(COLUMNS):
-            values = np.ascontiguousarray(table[:, i])
-            out[name] = values.astype(np.int64) if name in INTEGER_COLUMNS else values.copy()
-        return out
+        return {name: self.column(name) for name in COLUMNS}
 
     def summary(self) -> dict[str, float | int]:
         """Samples, overruns and lateness/compute statistics [us] for the trial_ended record."""
