@@ -8,14 +8,13 @@ are described in docs/data-format.md (section Derivatives).
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
 from study.errors import StudyError
+from study.store import SUBJECT_RE
 
-SUBJECT_DIR = re.compile(r"^sub-[A-Za-z0-9]+$")
 NEAR_WALL = math.radians(5.0)  # the wall-contact figure shows the last 5 degrees before the lock and beyond
 EVALUATION = "evaluation_chart"
 OUTPUT_NAMES = ("stats.json", "descriptives.tsv", "report.html", f"{EVALUATION}.png", f"{EVALUATION}.svg",
@@ -39,7 +38,7 @@ class AnalysisResult:
 
 def _is_study(path: Path) -> bool:
     return (path / "dataset_description.json").exists() or any(
-        p.is_dir() and SUBJECT_DIR.match(p.name) for p in path.iterdir())
+        p.is_dir() and SUBJECT_RE.match(p.name) for p in path.iterdir())
 
 
 def check_out_dir(out: Path, protected: list[Path], hint: str = "the default is <study>/derivatives/analysis") -> Path:
@@ -48,7 +47,7 @@ def check_out_dir(out: Path, protected: list[Path], hint: str = "the default is 
     if out.exists() and not out.is_dir():
         raise StudyError(f"the output {out} exists and is not a folder")
     for here in [out, *out.parents]:
-        if SUBJECT_DIR.match(here.name) and (here.parent / "dataset_description.json").exists():
+        if SUBJECT_RE.match(here.name) and (here.parent / "dataset_description.json").exists():
             raise StudyError(f"the output {out} is inside the subject folder {here}; choose a folder outside "
                              f"the raw data ({hint})")
     if out.is_dir() and _is_study(out):
