@@ -629,18 +629,16 @@ class SessionRunner:
     def _tables(self) -> None:
         """Re-derive trials.tsv and ratings.tsv from the journal (after each trial and each rating prompt)."""
         from protocol.recorder import write_tables
-        from study.journal import read_journal
 
-        write_tables(self.paths, read_journal(self.paths.journal).events)
+        write_tables(self.paths)
 
 
 def settle(study, paths, status: str) -> None:
     """The files derived from a finished session's journal: tables, session.json status, participants.tsv."""
     from protocol.recorder import write_tables
-    from study.journal import read_journal
     from study.store import read_json, update_participants, write_session_info
 
-    write_tables(paths, read_journal(paths.journal).events)
+    write_tables(paths)
     if paths.session_json.exists():
         info = read_json(paths.session_json)
         if info.get("status") != status:
