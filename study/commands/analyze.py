@@ -42,10 +42,7 @@ def run(args: argparse.Namespace) -> int:
             raise StudyError("--out DIR is required with --ratings")
         result = analyze_ratings(Path(args.ratings), Path(args.out), **options)
     else:
-        data_dir = Path(args.data_dir)
-        if not data_dir.is_dir():
-            raise StudyError(f"{data_dir} is not a folder")
-        result = analyze_study(data_dir, Path(args.out) if args.out else None, **options)
+        result = analyze_study(Path(args.data_dir), Path(args.out) if args.out else None, **options)
     if result.simulated:
         print("note: these data are (partly) simulated; the report says so.")
     print(f"analysed {result.summary.get('n_subjects', '?')} subjects; wrote {len(result.files)} files to {result.out}")
