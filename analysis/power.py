@@ -23,6 +23,7 @@ from analysis.stats.holm import holm
 from analysis.stats.limits import min_attainable_p
 from analysis.stats.pairwise import pairs
 from analysis.stats.signed_rank import METHODS, batch_p
+from analysis.stats.summary import alpha_text
 from study.errors import StudyError
 
 DEFAULT_CONDITIONS = ("spring", "torque_map", "current_based")
@@ -145,7 +146,7 @@ def power_table(design: PowerDesign):
 def notes(design: PowerDesign) -> list[str]:
     """What the design cannot do, from the attainable p-values, and the simulation's precision."""
     m = len(pairs(design.k))
-    alpha = f"{design.alpha:.3f}".rstrip("0").lstrip("0")
+    alpha = alpha_text(design.alpha)
     out = []
     for n in sorted(set(int(n) for n in design.n_values)):
         lim = min_attainable_p(n, m, alpha=design.alpha)

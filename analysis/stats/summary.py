@@ -39,7 +39,8 @@ def jsonable(obj: Any) -> Any:
     return obj
 
 
-def _alpha(alpha: float) -> str:
+def alpha_text(alpha: float) -> str:
+    """alpha as the notes write it: 0.05 -> '.05'."""
     return f"{alpha:.3f}".rstrip("0").lstrip("0")
 
 
@@ -76,7 +77,7 @@ def factor_summary(check, factor: str, *, method: str = "auto", seed: int = 0,
     limit = out["min_attainable_p"]
     if not limit["reachable"]:
         out["notes"].append(
-            f"With n = {n}, no pairwise Wilcoxon test can reach p < {_alpha(alpha)} after Holm's correction for "
+            f"With n = {n}, no pairwise Wilcoxon test can reach p < {alpha_text(alpha)} after Holm's correction for "
             f"{limit['pairs']} pairs (smallest attainable p {limit['p_min']:.4g}, {limit['p_min_holm']:.4g} "
             f"after Holm); {limit['n_needed']} subjects are needed.")
     return out
