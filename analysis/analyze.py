@@ -73,11 +73,10 @@ def _stats(ratings: Any, scale, conditions, factors, method: str, seed: int):
 
 
 def _apa(summary: dict) -> dict[str, list[str]]:
-    from analysis.report import factor_results
     from analysis.stats import apa
 
     alpha = summary.get("alpha") or 0.05
-    return {factor: list(apa(res, alpha=alpha)) for factor, res in factor_results(summary).items()}
+    return {factor: list(apa(res, alpha=alpha)) for factor, res in summary["by_factor"].items()}
 
 
 class _Traces:

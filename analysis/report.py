@@ -79,14 +79,6 @@ def table(rows: list[dict], columns: list[tuple[str, str, str]]) -> str:
     return f"<table><thead><tr>{head}</tr></thead><tbody>{''.join(body)}</tbody></table>"
 
 
-def factor_results(summary: dict) -> dict[str, dict]:
-    """The per-factor part of a stats summary, keyed by factor id."""
-    for key in ("per_factor", "results", "by_factor"):
-        if isinstance(summary.get(key), dict):
-            return summary[key]
-    return {f: summary[f] for f in summary.get("factors", []) if isinstance(summary.get(f), dict)}
-
-
 def _min_p_text(value: Any, n_pairs: int) -> str:
     """The design's floor on the pairwise p-values, in words."""
     if isinstance(value, dict) and "p_min" in value:
@@ -133,7 +125,7 @@ def _statistics_section(content: ReportContent) -> str:
     summary = content.summary
     out = ["<h2>Statistics per factor</h2>"]
     desc = content.descriptives
-    for factor, res in factor_results(summary).items():
+    for factor, res in summary["by_factor"].items():
         out.append(f"<h3>{html.escape(factor)}</h3>")
         sentences = content.apa.get(factor, [])
         for sentence in sentences:
