@@ -117,6 +117,7 @@ class RunRequest:
     display: bool = False  # serve the participant's page (`study run` turns it on for a human participant)
     display_host: str = "127.0.0.1"  # loopback unless the page is opened on another device (a tablet)
     display_port: int = 0  # 0: any free port
+    display_cpus: Any = "auto"  # the display process's CPUs: "auto", "any" or CPU numbers (protocol.display.affinity)
     display_server: Any = None  # a running DisplayServer to show this session on (the demo's, for every subject)
 
 
@@ -422,6 +423,8 @@ class SessionRunner:
             try:
                 self.driver.close()  # zero torque, disarm, release the bus (a CAN driver journals its counters)
             finally:
+                if self.hub is not None:
+                    self.hub.on_lost = None  # a display that ends from here on is this session's no more
                 if self.display is not None and self.request.display_server is None:
                     self.display.stop()
                 if self.journal is not None:
@@ -480,13 +483,22 @@ class SessionRunner:
         server = self.request.display_server
         if server is None:
             server = DisplayServer(DisplayHub(self.config.display), self.request.display_host,
-                                   self.request.display_port).start()
+                                   self.request.display_port, cpus=self.request.display_cpus).start()
         self.display, self.hub = server, server.hub
+        self.hub.on_lost = self._display_lost  # its process may die: the session goes on, and says so
         self.phases.add(self.hub)  # the page hears every phase change
         self.hub.confirm_ready = self.confirmation.confirm  # and its "I'm ready" answers the ready step
         self.console.status.display_url = server.url()
         self.console.say(f"Participant's screen: open {server.url()} full-screen on the participant's "
                          "monitor or tablet (the key in it is this session's own).")
+        if self.hub.lost is not None:
+            self._display_lost(self.hub.lost)
+
+    def _display_lost(self, why: str) -> None:
+        """The display's process ended (told from its link's thread): said, and journalled as display_lost."""
+        self.console.status.display_url = "lost: the session goes on without it"
+        self.console.say(f"Participant's screen: {why}.")
+        self._driver_event({"event": "display_lost", "reason": why})  # held until the journal is open
 
     def _open_driver(self):
         options = dict(self.request.driver_options)

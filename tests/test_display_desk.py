@@ -11,7 +11,6 @@ from protocol.console import Console
 from protocol.display.desk import RatingDesk
 from protocol.display.hub import DisplayHub
 from protocol.display.scene import cue_times, segment_at, segments
-from protocol.display.slot import LatestSlot
 from protocol.ratings import Factor, PromptClosed, Scale
 from protocol.trials import LockTrial, ReturnTrial, SweepTrial
 
@@ -68,14 +67,6 @@ def test_run_ends_on_the_page_confirmation_and_the_operator_accepts():
     assert desk.run(console, poll_s=0.001) == {"realism": 4, "stability": 9}  # the operator changed one at the end
     assert [(a.factor, a.rating, src) for a, src in recorded] == [("stability", 8, "page"), ("stability", 9, "console")]
     assert hub.scene()[1]["confirmed"] is True
-
-
-def test_the_slot_holds_the_latest_value():
-    slot = LatestSlot()
-    assert slot.read() is None
-    for i in range(3):
-        slot.publish(i)
-    assert slot.read() == 2
 
 
 def test_before_its_first_phase_event_a_trial_shows_its_planned_phases():

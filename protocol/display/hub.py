@@ -1,10 +1,13 @@
-"""What the session shows on the participant's page and what the page answers, between two threads.
+"""What the session shows on the participant's page and what the page answers, across two processes.
 
 The session (its own thread) sets the scene: ready, a trial, rest, a rating form, done. The control
-loop calls `tick` each tick, which only stores the latest state in a `LatestSlot` and notes a cue
-crossed; the display server (its own thread) reads the scene and the slot at the display's rate,
-and hands back what the page reports: the frames it drew (kept for the current trial) and its
-answers (queued for the session, which alone journals them). Nothing here blocks the loop.
+loop calls `tick` each tick, which only writes the latest state into the shared-memory slot (a
+seqlock, protocol.display.slot) and notes a cue crossed; the display's server runs in a process
+of its own (protocol.display.server) and reads the slot at the display's rate. Every scene, trial
+and phase change is sent to it as a message (protocol.display.link: a queue put, never a wait);
+it keeps the frames the page reports for the current trial and hands them over at `end_trial`;
+the page's answers come back to `answers` (the session alone journals them). Without a server
+the hub still holds the scene (the tests, a replay's recorder). Nothing here blocks the loop.
 """
 
 from __future__ import annotations
@@ -14,17 +17,19 @@ import queue
 import secrets
 import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from protocol.display.scene import Segment, cue_times, segment_at, segments
+from protocol.display.link import Link
+from protocol.display.scene import Segment, cue_times, phase_now, segments
 from protocol.display.settings import DisplaySettings
-from protocol.display.slot import LatestSlot
+from protocol.display.slot import SIZE, StateSlot
 from protocol.trials import Trial
 
 _perf = time.perf_counter
 RECONNECT_GRACE_S = 5.0  # how long the ratings wait for a page that was connected to come back
+FRAMES_WAIT_S = 2.0  # how long end_trial waits for the display's process to hand over the trial's frames
 #: Phases inside a trial (the wheel is live); a phase event of one of these moves the trial's screen on.
 TRIAL_PHASES = frozenset({"countdown", "free", "steer", "hold", "let_go", "return", "lock", "follow", "auto"})
 #: Phase events outside a trial and the screen each shows (the rating form is the session's own scene).
@@ -63,15 +68,18 @@ class TrialDisplay:
 
 
 class DisplayHub:
-    """The participant display's shared state: scene, latest tick, page answers and frame reports."""
+    """The participant display's state on the session's side: scene, latest tick, page answers."""
 
     def __init__(self, settings: DisplaySettings | None = None, *, secret: str | None = None) -> None:
         self.settings = settings or DisplaySettings()
         self.secret = secret or secrets.token_urlsafe(24)
-        self.slot = LatestSlot()
+        self.slot = StateSlot(bytearray(SIZE))  # this process's own until a server attaches its shared block
+        self._write = self.slot.write
         self.answers: queue.SimpleQueue[dict] = queue.SimpleQueue()  # page -> session (rating answers)
+        self._link: Link | None = None
         self._lock = threading.Lock()
         self._version = 0
+        self._generation = 0  # begin_trial's count: a state of an earlier trial is never drawn in this one
         self._scene: dict[str, Any] = {"kind": "ready", "title": "Please wait", "text": "The session starts soon."}
         self._segments: list[Segment] = []
         self._duration = 0.0
@@ -81,8 +89,51 @@ class DisplayHub:
         self._next_cue = math.inf
         self._phase: tuple[str, str, float, float] | None = None  # the last in-trial phase event: (phase, text, t, left)
         self.confirm_ready: Any = None  # the session's "ready" confirmation (a callable(source) -> bool), if any
-        self.pages = 0  # pages connected now (the server counts them)
+        self.on_lost: Callable[[str], None] | None = None  # told once, from the link's thread, if the display dies
+        self.lost: str | None = None  # why the display's process is gone (None while it runs, or without one)
+        self.pages = 0  # pages connected now (the display's process counts them)
         self.connections = 0  # pages ever connected to this hub
+
+    # -- the display's process ---------------------------------------------------------------
+    def attach(self, link: Link, buffer: Any) -> None:
+        """A server's process shows this hub: ticks go to its shared `buffer`, changes over `link`."""
+        with self._lock:
+            self.slot = StateSlot(buffer)
+            self._write = self.slot.write
+            self._link = link
+            self.lost = None
+            link.send(("scene", self._version, self._scene))
+
+    def detach(self) -> None:
+        """The server stopped: ticks go to this process's own slot again (its shared block is about to close)."""
+        with self._lock:
+            self.slot = StateSlot(bytearray(SIZE))
+            self._write = self.slot.write
+            self._link = None
+            self.pages = 0
+
+    def report(self, message: tuple) -> None:
+        """A report from the display's process (its link's receiver thread): page counts, answers, ready presses."""
+        kind = message[0]
+        if kind == "pages":
+            self.pages, self.connections = int(message[1]), int(message[2])
+        elif kind == "answer":
+            self.answer(message[1])
+        elif kind == "ready":
+            self.ready(int(message[1]))
+
+    def display_lost(self, why: str) -> None:
+        """The display's process is gone (its link's thread): no page is connected; the session is told once."""
+        self.lost = why
+        self.pages = 0
+        callback = self.on_lost
+        if callback is not None:
+            callback(why)
+
+    def _send(self, message: tuple) -> None:
+        link = self._link
+        if link is not None:
+            link.send(message)
 
     # -- the session's side ------------------------------------------------------------------
     def show(self, kind: str, **fields: Any) -> None:
@@ -108,7 +159,7 @@ class DisplayHub:
         segs = segments(trial)
         cues = sorted((t, name) for name, t in cue_times(trial).items() if name != "end")
         with self._lock:
-            self.slot.publish(None)
+            self._generation += 1
             self._phase = None
             self._key = key
             self._segments = segs
@@ -116,6 +167,7 @@ class DisplayHub:
             self._record = TrialDisplay(pages=self.pages)
             self._cues = [(name, t) for t, name in cues]
             self._next_cue = self._cues[0][1] if self._cues else math.inf
+            self._send(("trial", self._generation, key, segs, self._duration))
             self._set_scene({
                 "kind": "trial", "key": key, "code": code, "trial_id": trial.trial_id, "trial_type": trial.trial_type,
                 "index": index, "count": count, "instruction": trial.instruction, "duration_s": trial.duration_s,
@@ -145,14 +197,15 @@ class DisplayHub:
             if phase == "let_go":
                 self._record.cues.append(Cue("let_go", t, time.time()))
             self._phase = (phase, event.instruction, t, float(left))
+            self._send(("phase", self._generation, self._phase))
         elif phase in SCREENS and self._key is None:
             self.show(phase, code=event.condition_code, title=SCREENS[phase], text=event.instruction,
                       left=float(left) if phase == "countdown" else 0.0,  # a ready step's timeout is the operator's
                       can_confirm=phase == "ready" and self.confirm_ready is not None)
 
     def tick(self, t: float, theta: float, omega: float, target: float) -> None:
-        """The loop's latest state (called every tick: one store, and a comparison for the next cue)."""
-        self.slot.value = (t, theta, target, _perf())
+        """The loop's latest state (called every tick: one seqlock write, and a comparison for the next cue)."""
+        self._write(self._generation, t, theta, target, _perf())
         if t >= self._next_cue:
             self._cross(t)
 
@@ -164,28 +217,42 @@ class DisplayHub:
         self._next_cue = cues[0][1] if cues else math.inf
 
     def end_trial(self, t_end: float) -> TrialDisplay:
-        """The trial is over: the page rests; what it showed (frames, cues including the end) is returned."""
+        """The trial is over: the page rests; what it showed (frames, cues including the end) is returned.
+
+        The display's process hands over the frames the page reported (waiting at most
+        FRAMES_WAIT_S; a display that is gone or does not answer leaves the trial without frames).
+        """
         with self._lock:
             record = self._record
             record.cues.append(Cue("end", t_end, time.time()))
-            record.pages = max(record.pages, self.pages)
+            key, link = self._key, self._link
             self._record = TrialDisplay()
             self._next_cue = math.inf
             self._cues = []
             self._key = None
             self._segments = []
-            self._set_scene({"kind": "rest", "title": "Rest", "text": "Hands off the wheel. The next part starts soon."})
+        reply = link.request(("end", key), "frames", key, FRAMES_WAIT_S) if link is not None and key else None
+        if reply is not None:
+            _, _, frames, pages = reply
+            record.frames = [Frame(*f) for f in frames]
+            record.pages = max(record.pages, int(pages))
+        record.pages = max(record.pages, self.pages)
+        with self._lock:
+            if self._key is None:  # the session has not begun another trial meanwhile
+                self._set_scene({"kind": "rest", "title": "Rest",
+                                 "text": "Hands off the wheel. The next part starts soon."})
         return record
 
     def _set_scene(self, scene: dict[str, Any]) -> None:
         self._version += 1
         self._scene = {**scene, "version": self._version}
+        self._send(("scene", self._version, self._scene))
 
     def page_present(self, grace_s: float = RECONNECT_GRACE_S) -> bool:
         """True when a page is connected, or one was and another connects within grace_s (a reload)."""
         if self.pages > 0:
             return True
-        if self.connections == 0:
+        if self.connections == 0 or self.lost is not None:
             return False
         deadline = time.monotonic() + grace_s
         while time.monotonic() < deadline:
@@ -194,7 +261,6 @@ class DisplayHub:
             time.sleep(0.05)
         return False
 
-    # -- the server's side -------------------------------------------------------------------
     def scene(self) -> tuple[int, dict[str, Any]]:
         """(version, scene): the screen the page should show now."""
         with self._lock:
@@ -202,30 +268,9 @@ class DisplayHub:
 
     def phase_at(self, t: float) -> tuple[str, str, float, float]:
         """(phase, cue text, seconds left in it, seconds since it began) of the current trial at trial time t."""
-        event = self._phase
-        if event is not None:
-            phase, text, t0, left = event
-            return phase, text, max(0.0, left - (t - t0)), t - t0
-        segs = self._segments
-        if not segs:
-            return "rest", "", 0.0, 0.0
-        seg, left = segment_at(segs, t, self._duration)
-        return seg.phase, seg.text, left, t - seg.start
+        return phase_now(self._phase, self._segments, self._duration, t)
 
-    def frame(self, page: int, key: Any, t: Any, theta: Any, target: Any, stamp: Any, frame_ms: Any) -> bool:
-        """A page drew the state stamped `stamp` (perf_counter of its tick): kept when it belongs to this trial."""
-        values = _floats(t, theta, stamp, frame_ms)
-        if values is None or key != self._key:
-            return False
-        t_f, theta_f, stamp_f, frame_f = values
-        target_f = _float(target)
-        latency = (_perf() - stamp_f) * 1e3
-        if not (0.0 <= latency < 60_000.0 and 0.0 <= frame_f < 60_000.0):
-            return False
-        self._record.frames.append(Frame(page, t_f, theta_f, math.nan if target_f is None else target_f,
-                                         latency, frame_f))
-        return True
-
+    # -- what the display's process reports ---------------------------------------------------
     def ready(self, page: int) -> bool:
         """The participant pressed "I'm ready" on a page: the session's confirmation, when it asks for one."""
         confirm = self.confirm_ready
@@ -234,14 +279,3 @@ class DisplayHub:
     def answer(self, message: dict) -> None:
         """A page's answer (a rating or a confirmation), for the session to check and journal."""
         self.answers.put(message)
-
-
-def _float(value: Any) -> float | None:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        return None
-    return float(value)
-
-
-def _floats(*values: Any) -> Sequence[float] | None:
-    out = [_float(v) for v in values]
-    return None if any(v is None for v in out) else out  # type: ignore[return-value]

@@ -70,3 +70,19 @@ def segment_at(segs: list[Segment], t: float, duration_s: float) -> tuple[Segmen
             current = seg
             end = segs[i + 1].start if i + 1 < len(segs) else duration_s
     return current, max(0.0, end - t)
+
+
+def phase_now(event: tuple[str, str, float, float] | None, segs: list[Segment], duration_s: float,
+              t: float) -> tuple[str, str, float, float]:
+    """(phase, cue text, seconds left in it, seconds since it began) at trial time t.
+
+    From the trial's last phase event (phase, text, its trial time, the time it left) when there
+    is one, else from its planned segments; "rest" outside a trial.
+    """
+    if event is not None:
+        phase, text, t0, left = event
+        return phase, text, max(0.0, left - (t - t0)), t - t0
+    if not segs:
+        return "rest", "", 0.0, 0.0
+    seg, left = segment_at(segs, t, duration_s)
+    return seg.phase, seg.text, left, t - seg.start

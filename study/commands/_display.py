@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from protocol.display.affinity import parse_cpu_list
 from protocol.display.hub import DisplayHub
 from protocol.display.server import DisplayServer
 from protocol.display.settings import DisplaySettings
@@ -22,6 +23,16 @@ def parse_port(text: str) -> int:
     return port
 
 
+def parse_cpus(text: str) -> str | list[int]:
+    """auto, any, or a CPU list such as 1 or 2-3,6."""
+    if text in ("auto", "any"):
+        return text
+    try:
+        return sorted(parse_cpu_list(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be auto, any or CPU numbers such as 1 or 2-3, got {text!r}") from None
+
+
 def add_display_arguments(p: argparse.ArgumentParser, what: str) -> None:
     """--display, --display-host, --display-port; `what` says when the display is on by default."""
     p.add_argument("--display", action=argparse.BooleanOptionalAction, default=None,
@@ -30,10 +41,13 @@ def add_display_arguments(p: argparse.ArgumentParser, what: str) -> None:
                    help="address the display listens on (default 127.0.0.1; 0.0.0.0 for a tablet on the lab network)")
     p.add_argument("--display-port", type=parse_port, default=DEFAULT_PORT, metavar="PORT",
                    help="port of the display (default 0: a free one; set one for a firewall rule)")
+    p.add_argument("--display-cpus", type=parse_cpus, default="auto", metavar="CPUS",
+                   help="CPUs of the display's process (Linux): auto (default: off the CPUs this command was "
+                        "started on, e.g. with taskset -c 0), any, or a list such as 1 or 2-3")
 
 
 def open_display(settings: DisplaySettings, args: argparse.Namespace, say) -> DisplayServer:
     """Start the display server for a command (one StudyError sentence if the address is taken); say its URL."""
-    server = DisplayServer(DisplayHub(settings), args.display_host, args.display_port).start()
+    server = DisplayServer(DisplayHub(settings), args.display_host, args.display_port, cpus=args.display_cpus).start()
     say(f"Watch on the participant's screen: open {server.url()} in a browser.")
     return server

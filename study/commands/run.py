@@ -87,6 +87,7 @@ def request_from_args(args: argparse.Namespace):
         display=args.participant == "human" if args.display is None else args.display,
         display_host=args.display_host,
         display_port=args.display_port,
+        display_cpus=args.display_cpus,
     )
 
 

@@ -1,0 +1,47 @@
+"""Which CPUs the display's process may use, so that the control loop's CPU stays its own (Linux only).
+
+`--display-cpus` (docs/running-a-study.md): "auto" (the default) keeps the display's process
+off the CPUs the session's thread is allowed on, when the session was started on some of the
+computer's CPUs only (e.g. `taskset -c 0 study run ...`) and others remain; "any" leaves the
+display's process wherever the system puts it; a list of CPU numbers pins it to those. Pinning is
+best effort: elsewhere than Linux, or on a CPU this process may not use, it is not done.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+
+
+def can_pin() -> bool:
+    """True where a thread's CPU set can be read and set (Linux)."""
+    return hasattr(os, "sched_getaffinity") and hasattr(os, "sched_setaffinity")
+
+
+def computer_cpus() -> set[int]:
+    """The CPUs of this computer that are online."""
+    try:
+        with open("/sys/devices/system/cpu/online", encoding="ascii") as f:
+            return parse_cpu_list(f.read())
+    except (OSError, ValueError):
+        return set(range(os.cpu_count() or 1))
+
+
+def parse_cpu_list(text: str) -> set[int]:
+    """The kernel's CPU list notation ("0-3,6") as a set."""
+    cpus: set[int] = set()
+    for part in text.strip().split(","):
+        low, _, high = part.partition("-")
+        cpus.update(range(int(low), int(high or low) + 1))
+    return cpus
+
+
+def display_cpus(setting: str | Sequence[int]) -> list[int] | None:
+    """The CPUs to pin the display's process to (None: not pinned), from the setting and this thread's CPU set."""
+    if not can_pin() or setting == "any":
+        return None
+    if setting == "auto":
+        loop = os.sched_getaffinity(0)  # the session's thread: the loop runs here
+        others = computer_cpus() - loop
+        return sorted(others) if others else None
+    return sorted(set(setting))
