@@ -36,19 +36,25 @@ def test_study_screenshots_writes_one_picture_per_phase(tmp_path, chromium, caps
 
 
 @pytest.mark.slow
-def test_the_display_benchmark_measures_both_figures_in_one_run(chromium):
+def test_the_display_benchmark_measures_every_figure_in_one_run(chromium):
     figures = bench_display.run(quick=True)
-    latency, cost = figures["display_latency_ms_p99"], figures["display_lateness_cost_us"]
+    latency = figures["display_latency_ms_p99"]
     assert latency["frames"] > 0 and latency["median"] > 0 and latency["baseline"]["median"] > 0
-    assert cost["with_page_us"] >= 0 and cost["baseline"]["median"] >= 0
-    assert cost["median"] == pytest.approx(cost["with_page_us"] - cost["baseline"]["median"])
+    for key, placement in (("display_lateness_cost_us", "pinned off the loop's CPU"),
+                           ("display_lateness_cost_same_cpu_us", "free to run on every CPU")):
+        cost = figures[key]
+        assert cost["with_page_us"] >= 0 and cost["baseline"]["median"] >= 0 and placement in cost["description"]
+        assert cost["median"] == pytest.approx(cost["with_page_us"] - cost["baseline"]["median"])
+    publish = figures["display_publish_us"]
+    assert 0 < publish["baseline"]["median"] and 0 < publish["median"] < 1000  # microseconds per tick, not ms
 
 
 def test_without_a_browser_the_benchmark_says_why(monkeypatch):
     monkeypatch.setattr(bench_display, "chromium_path", lambda: None)
     figures = bench_display.run(quick=True)
-    assert set(figures) == {"display_latency_ms_p99", "display_lateness_cost_us"}
-    assert all("no Chromium" in v["skipped"] for v in figures.values())
+    assert set(figures) == {*bench_display.BROWSER_KEYS, "display_publish_us"}
+    assert all("no Chromium" in figures[k]["skipped"] for k in bench_display.BROWSER_KEYS)
+    assert figures["display_publish_us"]["median"] > 0  # the publish cost needs no browser
 
 
 def test_without_a_browser_screenshots_is_one_sentence(monkeypatch, tmp_path, capsys):
