@@ -644,7 +644,7 @@ class SessionRunner:
                 self.log("driver_connected", settings=self.driver.settings())
                 if self.display is not None:
                     self.log("display_started", host=self.display.host, port=self.display.port,
-                             settings=self.config.display.to_mapping())
+                             cpus=self.display.cpus, settings=self.config.display.to_mapping())
                 for block, condition in enumerate(plan.order, start=1):
                     code = plan.codes[condition]
                     finished = done.trials.setdefault(condition, set())

@@ -195,3 +195,47 @@ def test_when_the_display_process_dies_the_session_goes_on_and_says_so(tmp_path)
     assert len(ended) == 9 and all(e["status"] == "completed" and e["display"]["frames"] == 0 for e in ended)
     assert "Participant's screen: the participant's display stopped" in console.transcript
     assert main(["replay", str(tmp_path / "study" / "sub-01" / "ses-01"), "--check"]) == 0
+
+
+def test_auto_keeps_the_display_off_the_cpus_the_session_was_started_on(monkeypatch):
+    import protocol.display.affinity as affinity
+
+    assert affinity.parse_cpu_list("0-2,5\n") == {0, 1, 2, 5} and affinity.parse_cpu_list("3") == {3}
+    if not affinity.can_pin():
+        pytest.skip("CPU sets are Linux's")
+    monkeypatch.setattr(affinity, "computer_cpus", lambda: {0, 1, 2, 3})
+    monkeypatch.setattr(affinity.os, "sched_getaffinity", lambda pid: {0})  # taskset -c 0 study run ...
+    assert affinity.display_cpus("auto") == [1, 2, 3]
+    monkeypatch.setattr(affinity.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})  # started on every CPU
+    assert affinity.display_cpus("auto") is None  # the loop may run anywhere: nothing to keep free
+    assert affinity.display_cpus("any") is None and affinity.display_cpus([3, 2]) == [2, 3]
+
+
+def test_the_display_process_leaves_a_real_time_class_it_inherited(monkeypatch):
+    import protocol.display.affinity as affinity
+
+    if not hasattr(affinity.os, "SCHED_FIFO"):
+        pytest.skip("no real-time scheduling classes here")
+    calls = []
+    monkeypatch.setattr(affinity.os, "sched_getscheduler", lambda pid: affinity.os.SCHED_FIFO)  # chrt -f 80 study run
+    monkeypatch.setattr(affinity.os, "sched_setscheduler", lambda pid, policy, param: calls.append(policy))
+    affinity.place_this_process(None)
+    assert calls == [affinity.os.SCHED_OTHER]
+
+
+def test_the_display_process_runs_where_the_cpus_option_says():
+    if not hasattr(os, "sched_getaffinity") or len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs Linux and two CPUs")
+    last = max(os.sched_getaffinity(0))
+    with DisplayServer(DisplayHub(), port=0, cpus=[last]) as server:
+        assert server.cpus == [last] == sorted(os.sched_getaffinity(server.process.pid))
+
+
+@pytest.mark.parametrize("value", ["fast", "1-", "-1", "", "3-1", "1,,2"])
+def test_a_bad_cpus_option_is_one_sentence(tmp_path, capsys, value):
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "--subject", "sub-01", "--participant", "simulated", "--speed", "max", "--data",
+              str(tmp_path / "study"), "--display", "--display-cpus", value])
+    assert exc.value.code == 2
+    assert "--display-cpus: must be auto, any or CPU numbers" in capsys.readouterr().err
+    assert not (tmp_path / "study").exists()

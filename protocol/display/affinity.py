@@ -28,11 +28,13 @@ def computer_cpus() -> set[int]:
 
 
 def parse_cpu_list(text: str) -> set[int]:
-    """The kernel's CPU list notation ("0-3,6") as a set."""
+    """The kernel's CPU list notation ("0-3,6") as a set; anything else is a ValueError."""
     cpus: set[int] = set()
     for part in text.strip().split(","):
-        low, _, high = part.partition("-")
-        cpus.update(range(int(low), int(high or low) + 1))
+        low, dash, high = part.partition("-")
+        if not low.isdigit() or (dash and not high.isdigit()) or (dash and int(high) < int(low)):
+            raise ValueError(f"{part!r} is not a CPU number or range")
+        cpus.update(range(int(low), int(high if dash else low) + 1))
     return cpus
 
 
@@ -45,3 +47,22 @@ def display_cpus(setting: str | Sequence[int]) -> list[int] | None:
         others = computer_cpus() - loop
         return sorted(others) if others else None
     return sorted(set(setting))
+
+
+def place_this_process(cpus: Sequence[int] | None) -> None:
+    """First thing in the display's process: on `cpus` (if any), and out of a real-time class it inherited.
+
+    A session run under `chrt -f` would otherwise pass SCHED_FIFO on to the display's process,
+    which would then compete with the loop at the loop's own priority; leaving it is always allowed.
+    """
+    if cpus and can_pin():
+        try:
+            os.sched_setaffinity(0, cpus)  # before any thread starts here: they all stay off the loop's CPUs
+        except (OSError, ValueError):
+            pass  # a CPU this process may not use: left where it is
+    realtime = tuple(getattr(os, name) for name in ("SCHED_FIFO", "SCHED_RR") if hasattr(os, name))
+    try:
+        if realtime and os.sched_getscheduler(0) in realtime:
+            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    except (AttributeError, OSError):
+        pass

@@ -31,6 +31,7 @@ from websockets.datastructures import Headers
 from websockets.exceptions import ConnectionClosed
 from websockets.http11 import Request, Response
 
+from protocol.display.affinity import place_this_process
 from protocol.display.mirror import Mirror
 from protocol.display.slot import StateSlot, write_counters
 
@@ -61,11 +62,7 @@ def _refuse(status: int, reason: str, sentence: str) -> Response:
 def run_display_process(commands: Connection, reports: Connection, block: str, secret: str,
                         settings: dict[str, Any], host: str, port: int, cpus: list[int] | None, parent: int) -> None:
     """The display process's whole life (the target of protocol.display.server's Process)."""
-    if cpus:
-        try:
-            os.sched_setaffinity(0, cpus)  # first, so that every thread started here stays off the loop's CPUs
-        except (AttributeError, OSError, ValueError):
-            pass  # best effort: not Linux, or a CPU this process may not use
+    place_this_process(cpus)
     shm = SharedMemory(name=block)
     try:
         pages = PageServer(Mirror(StateSlot(shm.buf)), reports, shm.buf, secret, settings, host, port)
