@@ -139,8 +139,8 @@ def _cost(with_page: list[float], without: list[float], repeats: int, what: str,
         "median": late - base, "unit": "us", "repeats": repeats, "with_page_us": late,
         "description": f"1 kHz loop lateness p99 with a connected, drawing page minus without, {what}",
         "baseline": {"name": "loop lateness p99 without a display publishing, same run, same browser placement",
-                     "median": base},
-        "ratio": late / base if base else math.inf,
+                     "median": base, "blocks_us": [round(v, 1) for v in without]},
+        "ratio": late / base if base else math.inf, "blocks_us": [round(v, 1) for v in with_page],
     }  # fmt: skip
     if target is not None:
         out["target"] = target
