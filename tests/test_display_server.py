@@ -8,7 +8,7 @@ import urllib.error
 import urllib.request
 
 import pytest
-from websockets.exceptions import InvalidStatus
+from websockets.exceptions import ConnectionClosed, InvalidStatus
 from websockets.sync.client import connect
 
 from protocol.display.hub import DisplayHub
@@ -95,6 +95,25 @@ def test_a_connected_page_gets_the_scene_and_the_latest_tick(server):
     assert frame.t == 0.25 and frame.frame_ms == 16.7 and 0 <= frame.latency_ms < 5000
     assert [c.name for c in record.cues] == ["start", "end"]
     assert server.bad_messages == 1
+
+
+def test_the_screen_shown_just_before_stop_reaches_the_page():
+    server = DisplayServer(DisplayHub(DisplaySettings(rate_hz=100.0)), port=0).start()
+    scenes = []
+    try:
+        with _ws(server) as ws:
+            assert json.loads(ws.recv(timeout=5))["type"] == "hello"
+            assert json.loads(ws.recv(timeout=5))["scene"]["kind"] == "ready"
+            server.hub.show("done", title="Replay finished", text="9 trials shown.")
+            server.stop()  # at once: a replay's last screen, then the end
+            try:
+                while True:
+                    scenes.append(json.loads(ws.recv(timeout=5))["scene"]["kind"])
+            except ConnectionClosed:
+                pass
+    finally:
+        server.stop()
+    assert scenes == ["done"]
 
 
 def test_an_address_in_use_is_one_sentence(server):

@@ -42,6 +42,7 @@ PULL_GAP = 0.75  # a page's frame may ask for a state this fraction of 1/rate_hz
 LEAD_S = 0.006  # a state leaves this long before the page's next frame is due (the way there, a margin)
 MAX_MESSAGE = 16 * 1024  # a page's message (a frame report, an answer) is small
 PARENT_CHECK_S = 0.5  # how often the process checks that the session's process is still its parent
+FLUSH_S = 1.0  # at stop, how long the pages are given to receive the last scene (a replay's "finished")
 HEADERS = [("Cache-Control", "no-store"), ("Referrer-Policy", "no-referrer"), ("X-Content-Type-Options", "nosniff"),
            ("Content-Security-Policy", "default-src 'self'; connect-src 'self'; style-src 'self'; script-src 'self'")]
 
@@ -101,6 +102,7 @@ class PageServer:
         self._counters = counters
         self._stopping: asyncio.Event | None = None
         self._pages = 0
+        self._shown: dict[int, int] = {}  # page -> the scene version it was sent last
         self._assets = {path: _asset(path.lstrip("/")) for path in ASSETS}
         self._page = _asset(PAGE)
 
@@ -121,6 +123,9 @@ class PageServer:
             watch = asyncio.create_task(self._watch_parent(parent))
             try:
                 await self._stopping.wait()
+                deadline = loop.time() + FLUSH_S
+                while loop.time() < deadline and any(v != self.mirror.version for v in self._shown.values()):
+                    await asyncio.sleep(0.01)  # the screen the session showed last reaches every page
             finally:
                 loop.remove_reader(commands.fileno())
                 watch.cancel()
@@ -208,7 +213,8 @@ class PageServer:
         try:
             await ws.send(json.dumps({"type": "hello", "page": page, "settings": self.settings}))
             pace = _Pace(1.0 / self.rate_hz)
-            sender = asyncio.create_task(self._send(ws, pace))
+            self._shown[page] = -1
+            sender = asyncio.create_task(self._send(ws, pace, page))
             async for raw in ws:
                 frame_ms = self._receive(page, raw)
                 if frame_ms is not None:
@@ -216,12 +222,13 @@ class PageServer:
         except ConnectionClosed:
             pass
         finally:
+            self._shown.pop(page, None)
             mirror.connected(-1)
             self._report(("pages", mirror.pages, mirror.connections))
             if sender is not None:
                 sender.cancel()
 
-    async def _send(self, ws: ServerConnection, pace: _Pace) -> None:
+    async def _send(self, ws: ServerConnection, pace: _Pace, page: int) -> None:
         """The scene when it changes and the latest tick: once per page frame, at most rate_hz.
 
         The page asks at every animation frame; the latest state leaves LEAD_S before its next
@@ -253,7 +260,7 @@ class PageServer:
                 version, scene = mirror.version, mirror.scene
                 if version != shown_version:
                     await ws.send(json.dumps({"type": "scene", "scene": scene}, allow_nan=False))
-                    shown_version = version
+                    shown_version = self._shown[page] = version
                 state = mirror.state()
                 if state is not None and state[0] != last:
                     last, _, t, theta, target, stamp = state
