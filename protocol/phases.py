@@ -6,7 +6,7 @@ is one, the participant's display page another). An event carries only the condi
 its id: what the participant may see is all it holds.
 
 `Confirmation` is the "I am ready" (or "hands are off") button: it can be pressed from any thread
-(a console key, a line on stdin, the display page's server thread, the simulated participant) and
+(a console key, a line on stdin, the display page's link thread, the simulated participant) and
 is polled by the session or the trial without blocking the control loop.
 """
 

@@ -477,7 +477,7 @@ class SessionRunner:
             self.journal.close()
 
     def _open_display(self) -> None:
-        """The participant's page (served in its own thread), its address told to the operator."""
+        """The participant's page (served by a process of its own), its address told to the operator."""
         if not self.display_on:
             return
         server = self.request.display_server

@@ -8,7 +8,9 @@ display's two counters, and two pipes for the low-rate traffic (protocol.display
 is unlinked on every way out of `stop()`, and by multiprocessing's resource tracker if the
 session's process is killed; the display's process then ends by itself. If the display's process
 dies, the hub is told (`DisplayHub.lost`, `on_lost`) and the session goes on without it: the
-display is not a safety device.
+display is not a safety device. A script that starts a display guards its own code with
+`if __name__ == "__main__":`, as every program using multiprocessing's spawn must (the new
+process imports the script's main module again; the `study` command needs nothing).
 """
 
 from __future__ import annotations
