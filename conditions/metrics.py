@@ -34,6 +34,9 @@ TRIAL_MEASURES: dict[str, tuple[str, ...]] = {
     "sweep": ("frequency_hz", "hysteresis_half_width_rad", "loop_area_j", "target_error_peak_rad",
               "target_error_rms_rad", "max_abs_angle_rad", "rms_torque_nm"),
 }  # fmt: skip
+#: Kinds of trial measured as another kind: an automatic return is a return (from the motor's hand-off).
+MEASURED_AS = {"auto_return": "return"}
+TRIAL_MEASURES["auto_return"] = TRIAL_MEASURES["return"]
 #: Measures of every trial: how closely the roadwheel follows the handwheel.
 EVERY_TRIAL_MEASURES = ("tracking_error_peak_rad", "tracking_error_rms_rad")
 #: Every measure name once, in a stable order (return, lock, sweep, familiarisation, every trial).
@@ -345,11 +348,12 @@ def trial_measures(trial_type: str, columns: Mapping[str, np.ndarray], *, lock_a
 
     columns: one array per telemetry column: `t`, `theta` and, where recorded, `omega`, `tau_cmd`
     (the torque sent to the wheel: what the hand felt), `tau_hand`, `target`, `theta_rw`. A return
-    is measured from its release (`release_index`), a lock against `lock_angle` on `side` (+1 left,
+    is measured from its release (`release_index`; an automatic return likewise, MEASURED_AS), a lock against `lock_angle` on `side` (+1 left,
     -1 right), a sweep at `frequency` [Hz] (its `target_error_*` is theta - target); the roadwheel
     tracking error is theta - steering_ratio * theta_rw. The runner's summary and the analysis's
     metrics.tsv both come from here.
     """
+    trial_type = MEASURED_AS.get(trial_type, trial_type)
     out = dict.fromkeys(EVERY_TRIAL_MEASURES + TRIAL_MEASURES.get(trial_type, ()), math.nan)
     t, theta = _column(columns, "t"), _column(columns, "theta")
     if t is None or theta is None or t.size < 2:

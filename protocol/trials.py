@@ -126,8 +126,8 @@ class AutoReturnTrial(Trial):
 
     def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float,
                   steering_ratio: float | None = None) -> dict:
-        """Measured as a return (from the hand-off, where the target ends)."""
-        return trial_measures("return", columns, lock_angle=lock_angle, steering_ratio=steering_ratio)
+        """Measured as a return (from the hand-off, where the target ends: conditions.metrics.MEASURED_AS)."""
+        return trial_measures(self.trial_type, columns, lock_angle=lock_angle, steering_ratio=steering_ratio)
 
 
 # ----------------------------------------------------------------------------- lock-to-lock
