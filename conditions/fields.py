@@ -97,6 +97,14 @@ def check_fields(obj: Any) -> None:
         object.__setattr__(obj, f.name, value)
 
 
+def refuse_unknown(mapping: Mapping[Any, Any], known: Any, path: str, what: str = "a known parameter") -> None:
+    """One sentence for the first key of a config table (sorted) that is not among `known`, listing those."""
+    names = sorted(str(k) for k in known)
+    unknown = sorted(str(k) for k in mapping if str(k) not in names)
+    if unknown:
+        raise ParameterError(f"{path}.{unknown[0]} is not {what}; known: {', '.join(names)}")
+
+
 def from_mapping(cls: type[T], mapping: Any, path: str | None = None) -> T:
     """Build `cls` from a mapping of its field names: defaults for what is absent, unknown keys refused."""
     path = path or cls.PATH  # type: ignore[attr-defined]
@@ -104,10 +112,7 @@ def from_mapping(cls: type[T], mapping: Any, path: str | None = None) -> T:
         mapping = {}
     if not isinstance(mapping, Mapping):
         raise ParameterError(f"{path} must be a table, got {_fmt(mapping)}")
-    known = [f.name for f in dataclasses.fields(cls) if f.init]
-    for key in mapping:
-        if key not in known:
-            raise ParameterError(f"{path}.{key} is not a known parameter (known: {', '.join(known)})")
+    refuse_unknown(mapping, [f.name for f in dataclasses.fields(cls) if f.init], path)
     return cls(**dict(mapping))
 
 

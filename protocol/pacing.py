@@ -35,6 +35,7 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 from conditions.errors import ParameterError
+from conditions.fields import refuse_unknown
 from protocol.participant import BEHAVIOURS, Behaviour, HandPlan
 from protocol.phases import Phase, PhaseEvent, PhaseListener
 from protocol.trials import (AutoReturnTrial, Familiarisation, LockTrial, ReturnTrial, SweepTrial, Trial,
@@ -154,11 +155,9 @@ def _checked(mapping: Mapping[str, Any] | None, cls: type, section: str, limits:
         return {}
     if not isinstance(mapping, Mapping):
         raise ParameterError(f"{section} must be a table, got {type(mapping).__name__}")
-    known = [f.name for f in fields(cls) if f.name not in skip]
+    refuse_unknown(mapping, [f.name for f in fields(cls) if f.name not in skip], section, "a known field")
     out = {}
     for key, value in mapping.items():
-        if key not in known:
-            raise ParameterError(f"{section}.{key} is not a known field; known: {', '.join(sorted(known))}")
         lo, hi = limits[key]
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
                 or not lo <= value <= hi:

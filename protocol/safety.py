@@ -15,6 +15,7 @@ from dataclasses import asdict, dataclass, fields, replace
 from typing import Any
 
 from conditions.errors import ParameterError
+from conditions.fields import refuse_unknown
 from protocol.handwheel.base import Fault, HandwheelState
 
 #: Device fault flags that latch the supervisor. NOT_ARMED is a state, not a fault: a disabled
@@ -120,12 +121,7 @@ class SafetyLimits:
             return cls()
         if not isinstance(mapping, Mapping):
             raise ParameterError(f"safety must be a table of limits, got {type(mapping).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(str(k) for k in mapping if k not in known)
-        if unknown:
-            raise ParameterError(
-                f"safety.{unknown[0]} is not a known safety limit; known: {', '.join(sorted(known))}"
-            )
+        refuse_unknown(mapping, [f.name for f in fields(cls)], "safety", "a known safety limit")
         return cls(**dict(mapping))
 
     def to_mapping(self) -> dict[str, Any]:

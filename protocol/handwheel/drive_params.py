@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from conditions.errors import ParameterError
+from conditions.fields import refuse_unknown
 
 PERIOD_S = 0.001  # the drives' cycle: the host's loop period
 SIM_EDS = Path(__file__).with_name("cia402_sim.eds")  # the shipped object dictionary (the simulated drive's)
@@ -46,11 +47,7 @@ def check_efficiency(table: str, value: Any) -> None:
 def config_from_table(cls: type, table: str, values: Any) -> Any:
     """A drive's parameter dataclass from its TOML table (an unknown key is a one-sentence error)."""
     values = dict(values or {})
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(values) - known)
-    if unknown:
-        raise ParameterError(f"handwheel.{table}.{unknown[0]} is not a parameter of this drive; "
-                             f"known: {', '.join(sorted(known))}")
+    refuse_unknown(values, [f.name for f in fields(cls)], f"handwheel.{table}", "a parameter of this drive")
     return cls(**values)
 
 
