@@ -12,6 +12,8 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 
+from study.errors import StudyError
+
 
 def can_pin() -> bool:
     """True where a thread's CPU set can be read and set (Linux)."""
@@ -23,17 +25,17 @@ def computer_cpus() -> set[int]:
     try:
         with open("/sys/devices/system/cpu/online", encoding="ascii") as f:
             return parse_cpu_list(f.read())
-    except (OSError, ValueError):
+    except (OSError, StudyError):
         return set(range(os.cpu_count() or 1))
 
 
 def parse_cpu_list(text: str) -> set[int]:
-    """The kernel's CPU list notation ("0-3,6") as a set; anything else is a ValueError."""
+    """The kernel's CPU list notation ("0-3,6") as a set; anything else is one StudyError sentence."""
     cpus: set[int] = set()
     for part in text.strip().split(","):
         low, dash, high = part.partition("-")
         if not low.isdigit() or (dash and not high.isdigit()) or (dash and int(high) < int(low)):
-            raise ValueError(f"{part!r} is not a CPU number or range")
+            raise StudyError(f"{part!r} is not a CPU number or range")
         cpus.update(range(int(low), int(high if dash else low) + 1))
     return cpus
 

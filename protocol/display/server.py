@@ -69,7 +69,7 @@ class DisplayServer:
 
     # -- lifecycle ---------------------------------------------------------------------------
     def start(self) -> DisplayServer:
-        """Start the display's process and wait until it listens; an address it cannot use is one StudyError sentence."""
+        """Start the display's process and wait until it listens; an address it cannot use: one StudyError sentence."""
         context = multiprocessing.get_context("spawn")
         self._block = SharedMemory(create=True, size=SIZE)
         try:

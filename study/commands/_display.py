@@ -8,6 +8,7 @@ from protocol.display.affinity import parse_cpu_list
 from protocol.display.hub import DisplayHub
 from protocol.display.server import DisplayServer
 from protocol.display.settings import DisplaySettings
+from study.errors import StudyError
 
 DEFAULT_PORT = 0  # any free port: the address (with its per-session key) is printed anyway
 
@@ -29,7 +30,7 @@ def parse_cpus(text: str) -> str | list[int]:
         return text
     try:
         return sorted(parse_cpu_list(text))
-    except ValueError:
+    except StudyError:
         raise argparse.ArgumentTypeError(f"must be auto, any or CPU numbers such as 1 or 2-3, got {text!r}") from None
 
 
