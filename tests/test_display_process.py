@@ -100,6 +100,7 @@ def test_a_reader_in_another_process_never_gets_a_torn_state():
     assert distinct > 50 and states > 0.9 * reads  # the reads overlapped many writes; few were tried again
 
 
+@linux
 def test_stop_unlinks_the_shared_block_and_ends_the_process():
     with DisplayServer(DisplayHub(), port=0) as server:
         name, process = server.block_name, server.process
@@ -109,7 +110,7 @@ def test_stop_unlinks_the_shared_block_and_ends_the_process():
 
 
 @linux
-def test_a_display_that_cannot_listen_leaves_no_block_and_no_process(tmp_path):
+def test_a_display_that_cannot_listen_leaves_no_block_and_no_process():
     before = set(os.listdir("/dev/shm"))
     with DisplayServer(DisplayHub(), port=0) as first:
         with pytest.raises(StudyError, match="cannot listen on 127.0.0.1"):
@@ -174,6 +175,7 @@ class _DiesAtTheFirstTrial(DisplayHub):
         return super().begin_trial(*args, **kwargs)
 
 
+@linux
 def test_when_the_display_process_dies_the_session_goes_on_and_says_so(tmp_path):
     config = write_config(tmp_path, trials=MINI_TRIALS)
     hub = _DiesAtTheFirstTrial(load_config(config).display)
