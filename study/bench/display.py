@@ -16,7 +16,8 @@ machine load:
   median frame interval measured in the same frames.
 - display_publish_us: what the loop pays per tick to publish its state (DisplayHub.tick: one
   seqlock write into the shared block); baseline: the reference store it replaced, same run.
-Without Chromium or Playwright the browser figures say why they were skipped.
+The browser figures carry the 1-minute load average at the start and the end of their run.
+Without Chromium or Playwright they say why they were skipped.
 """
 
 from __future__ import annotations
@@ -129,6 +130,14 @@ def _pin_browser(cpus: set[int], skip: set[int]) -> int:
     return pinned
 
 
+def _load() -> float | None:
+    """The 1-minute load average (the machine's other work shows in every lateness figure)."""
+    try:
+        return round(os.getloadavg()[0], 2)
+    except (AttributeError, OSError):
+        return None
+
+
 def _skipped(reason: str) -> dict:
     return {key: {"skipped": reason} for key in BROWSER_KEYS}
 
@@ -169,6 +178,7 @@ def _browser_figures(sync_playwright, chromium: str, repeats: int, seconds: floa
     with_page: dict[str, list[float]] = {m: [] for m in modes}
     without: dict[str, list[float]] = {m: [] for m in modes}
     latency, frames = [], []
+    load = [_load()]
     try:
         if loop_cpu is not None:
             os.sched_setaffinity(0, {loop_cpu})  # this thread: the loop's CPU (the display's process keeps off it)
@@ -193,6 +203,7 @@ def _browser_figures(sync_playwright, chromium: str, repeats: int, seconds: floa
     finally:
         if loop_cpu is not None:
             os.sched_setaffinity(0, allowed)
+    load.append(_load())
     p99 = float(np.percentile(latency, 99)) if latency else math.nan
     frame_median = statistics.median(frames) if frames else math.nan
     out = {
@@ -203,8 +214,11 @@ def _browser_figures(sync_playwright, chromium: str, repeats: int, seconds: floa
             "ratio": p99 / frame_median if frame_median else math.inf,
         },
     }  # fmt: skip
+    for key in ("display_lateness_cost_same_cpu_us", "display_latency_ms_p99"):
+        out[key]["load_average"] = load
     if "away" in modes:
         out["display_lateness_cost_us"] = _cost(with_page["away"], without["away"], repeats, AWAY, "<= 50")
+        out["display_lateness_cost_us"]["load_average"] = load
     else:
         out["display_lateness_cost_us"] = {"skipped": "keeping the browser off the loop's CPU needs Linux and 2 CPUs"}
     return out
