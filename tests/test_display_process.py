@@ -211,6 +211,9 @@ def test_auto_keeps_the_display_off_the_cpus_the_session_was_started_on(monkeypa
     monkeypatch.setattr(affinity.os, "sched_getaffinity", lambda pid: {0, 1, 2, 3})  # started on every CPU
     assert affinity.display_cpus("auto") is None  # the loop may run anywhere: nothing to keep free
     assert affinity.display_cpus("any") is None and affinity.display_cpus([3, 2]) == [2, 3]
+    for bad in ("fast", [], [-1], [True], ["1"]):
+        with pytest.raises(StudyError, match="--display-cpus must be auto, any or CPU numbers"):
+            affinity.display_cpus(bad)
 
 
 def test_the_display_process_leaves_a_real_time_class_it_inherited(monkeypatch):

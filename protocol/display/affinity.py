@@ -42,6 +42,9 @@ def parse_cpu_list(text: str) -> set[int]:
 
 def display_cpus(setting: str | Sequence[int]) -> list[int] | None:
     """The CPUs to pin the display's process to (None: not pinned), from the setting and this thread's CPU set."""
+    if setting not in ("auto", "any") and (isinstance(setting, str) or not setting or not all(
+            isinstance(c, int) and not isinstance(c, bool) and c >= 0 for c in setting)):
+        raise StudyError(f"--display-cpus must be auto, any or CPU numbers, got {setting!r}")
     if not can_pin() or setting == "any":
         return None
     if setting == "auto":
