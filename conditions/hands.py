@@ -17,8 +17,8 @@ from conditions.scalar import constants, scalar
 
 
 @scalar(inputs=3)
-def holding_hand_torque(angle: float, stiffness: float, damping: float, until: float,
-                        t: float, theta: float, omega: float) -> float:
+def holding_hand_torque(t: float, theta: float, omega: float,
+                        angle: float, stiffness: float, damping: float, until: float) -> float:
     """stiffness*(angle - theta) - damping*omega while t < until, else 0 [N m] (a hold, then a release)."""
     return stiffness * (angle - theta) - damping * omega if t < until else 0.0
 
@@ -43,7 +43,7 @@ class HoldingHand:
             raise ParameterError("a holding hand needs a stiffness and a damping >= 0 and a release time")
 
     def __call__(self, t: float, theta: float, omega: float) -> float:
-        return holding_hand_torque(*constants(holding_hand_torque, self), t, theta, omega)
+        return holding_hand_torque(t, theta, omega, *constants(holding_hand_torque, self))
 
 
 @dataclass(frozen=True)

@@ -48,7 +48,7 @@ class HandwheelParams:
 
 @scalar(inputs=4)
 def stick_slip_step(
-    inertia: float, damping: float, coulomb: float, stiction: float, theta: float, omega: float, tau_ext: float, dt: float
+    theta: float, omega: float, tau_ext: float, dt: float, inertia: float, damping: float, coulomb: float, stiction: float
 ) -> tuple[float, float]:
     """One step of eq. (1) (or eq. (2)): the new (theta, omega) after dt under the external torque tau_ext.
 
@@ -69,8 +69,8 @@ def stick_slip_step(
 
 
 @scalar(inputs=4)
-def motion_hand_torque(inertia: float, damping: float, coulomb: float,
-                       omega: float, omega_next: float, tau_motor: float, dt: float) -> float:
+def motion_hand_torque(omega: float, omega_next: float, tau_motor: float, dt: float,
+                       inertia: float, damping: float, coulomb: float) -> float:
     """The hand torque that moves the wheel from omega to omega_next in dt against tau_motor (eq. 1 inverted)."""
     friction = coulomb if omega_next > 0.0 else (-coulomb if omega_next < 0.0 else 0.0)
     return (inertia * (omega_next - omega) + dt * (damping * omega_next + friction)) / dt - tau_motor
@@ -80,7 +80,7 @@ def handwheel_step(
     p: HandwheelParams, theta: float, omega: float, tau_ext: float, dt: float
 ) -> tuple[float, float]:
     """One step of eq. (1) for the wheel `p`: `stick_slip_step` with p's constants."""
-    return stick_slip_step(p.inertia, p.damping, p.coulomb, p.stiction, theta, omega, tau_ext, dt)
+    return stick_slip_step(theta, omega, tau_ext, dt, p.inertia, p.damping, p.coulomb, p.stiction)
 
 
 @dataclass(slots=True)

@@ -136,28 +136,28 @@ def _run(law_args, walls, wall_args, hw, hw_motion, rw, veh, sensor, contact, sp
         # roadwheel side: vehicle and tyres, PD with eqs. (2) and (5), the sensor
         if contact:
             vy, r, alpha_f, alpha_r, ff, fr, lateral_accel, trail, moment = vehicle_step(
-                *veh, vy, r, alpha_f, alpha_r, theta_p / ratio, dt)
+                vy, r, alpha_f, alpha_r, theta_p / ratio, dt, *veh)
             tau_a = moment / ratio
         else:
             tau_a = 0.0
         # + 0.0: the Python path's external torque, which simulate leaves at zero
-        theta_p, omega_p, tau_rw, err, current = roadwheel_step(*rw, theta, omega, theta_p, omega_p, tau_a + 0.0, dt)
-        y, i_meas = sensor_sample(*sensor, y, current, noise[k])
+        theta_p, omega_p, tau_rw, err, current = roadwheel_step(theta, omega, theta_p, omega_p, tau_a + 0.0, dt, *rw)
+        y, i_meas = sensor_sample(y, current, noise[k], *sensor)
         # the law, then the hand and the handwheel
-        tau = law_torque(*law_args, theta, omega, i_meas, speed)
+        tau = law_torque(theta, omega, i_meas, speed, *law_args)
         if walls:
-            tau = tau + lock_torque(*wall_args, theta, omega)
+            tau = tau + lock_torque(theta, omega, *wall_args)
         if drive == MOTION:
             th_next, om_next = th_path[k + 1], om_path[k + 1]
-            tau_h = motion_hand_torque(*hw_motion, omega, om_next, tau, dt)
+            tau_h = motion_hand_torque(omega, om_next, tau, dt, *hw_motion)
         else:
             if drive == HAND_TABLE:
                 tau_h = hand_tab[k]
             elif drive == HAND_HOLD:
-                tau_h = holding_hand_torque(*hand_p, k * dt, theta, omega)
+                tau_h = holding_hand_torque(k * dt, theta, omega, *hand_p)
             else:
                 tau_h = 0.0
-            th_next, om_next = stick_slip_step(*hw, theta, omega, tau + tau_h, dt)
+            th_next, om_next = stick_slip_step(theta, omega, tau + tau_h, dt, *hw)
         out[0, k], out[1, k], out[2, k], out[3, k] = theta, omega, tau, tau_h
         out[4, k], out[5, k], out[6, k], out[7, k] = theta_p, omega_p, tau_rw, tau_a
         out[8, k], out[9, k], out[10, k], out[11, k] = current, i_meas, lateral_accel if contact else 0.0, err

@@ -23,9 +23,9 @@ from conditions.vehicle import SingleTrackVehicle
 
 @scalar(inputs=6)
 def roadwheel_step(
+    theta_hw: float, omega_hw: float, theta_p: float, omega_p: float, load: float, dt: float,
     kp: float, kd: float, derivative_on_error: bool, torque_limit: float, inertia: float, damping: float,
     coulomb: float, stiction: float, kt_output: float, efficiency: float,
-    theta_hw: float, omega_hw: float, theta_p: float, omega_p: float, load: float, dt: float,
 ) -> tuple[float, float, float, float, float]:
     """The PD position controller, eq. (2) for one dt under `load` (aligning plus external torque), eq. (5).
 
@@ -38,7 +38,7 @@ def roadwheel_step(
         tau = torque_limit
     elif tau < -torque_limit:
         tau = -torque_limit
-    theta_p, omega_p = stick_slip_step(inertia, damping, coulomb, stiction, theta_p, omega_p, tau - load, dt)
+    theta_p, omega_p = stick_slip_step(theta_p, omega_p, tau - load, dt, inertia, damping, coulomb, stiction)
     return theta_p, omega_p, tau, err, tau * (1.0 / (kt_output * efficiency))
 
 
@@ -87,11 +87,11 @@ class RoadwheelPlant:
         """Advance one dt following the handwheel; returns the measured current [A] (fast path)."""
         dt = self.dt
         tau_a = self.vehicle.step(self.theta_p / self.ratio, dt) / self.ratio if self.contact else 0.0
-        self.theta_p, self.omega_p, self.tau_rw, self.error, self.current = self._rw(
+        self.theta_p, self.omega_p, self.tau_rw, self.error, current = self._rw(
             theta_hw, omega_hw, self.theta_p, self.omega_p, tau_a + self.external_torque, dt)
-        self.tau_a = tau_a
-        self.current_measured = self.sensor.measure(self.current)
-        return self.current_measured
+        self.tau_a, self.current = tau_a, current
+        self.current_measured = measured = self.sensor.measure(current)
+        return measured
 
     def output(self) -> RoadwheelOutput:
         """The state after the last step as a RoadwheelOutput."""

@@ -3,16 +3,20 @@
 Each plant part and each law's torque is one plain function of floats and flags, written once:
 the classes call it in Python (the real-time loop's path), and `conditions/kernel.py` compiles the
 very same function with numba for the fast simulation. `@scalar(inputs=n)` marks such a function
-(its constants of a run come first, its last n arguments change every tick) so that the kernel
+(its first n arguments change every tick, its constants of a run follow them) so that the kernel
 also compiles the scalar functions it calls; `constants(fn, *sources)` reads those constants from
 the parameter dataclasses by the function's argument names, so no caller passes them by position,
-and `bind(fn, *sources)` is fn with them filled in (what the classes call every tick).
+and `bind(fn, *sources)` is fn with them filled in (what the classes call every tick). The inputs
+come first so that the bound function is fn itself with its constants as default values: calling
+it costs what a direct call costs (a `functools.partial` costs an extra C-level trip per call,
+several times per simulated tick).
 """
 
 from __future__ import annotations
 
 import functools
 import inspect
+import types
 from collections.abc import Callable, Mapping
 from typing import Any, TypeVar
 
@@ -22,7 +26,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 
 
 def scalar(*, inputs: int) -> Callable[[F], F]:
-    """Mark a plain function as physics the kernel compiles; its last `inputs` arguments vary per tick."""
+    """Mark a plain function as physics the kernel compiles; its first `inputs` arguments vary per tick."""
 
     def mark(fn: F) -> F:
         fn.__scalar_inputs__ = inputs  # type: ignore[attr-defined]
@@ -38,9 +42,8 @@ def is_scalar(obj: Any) -> bool:
 
 @functools.cache
 def constant_names(fn: Callable[..., Any]) -> tuple[str, ...]:
-    """The names of fn's constant arguments (those before its per-tick inputs)."""
-    names = tuple(inspect.signature(fn).parameters)
-    return names[: len(names) - fn.__scalar_inputs__]  # type: ignore[attr-defined]
+    """The names of fn's constant arguments (those after its per-tick inputs)."""
+    return tuple(inspect.signature(fn).parameters)[fn.__scalar_inputs__:]  # type: ignore[attr-defined]
 
 
 def constants(fn: Callable[..., Any], *sources: Any) -> tuple[Any, ...]:
@@ -66,4 +69,18 @@ def constants(fn: Callable[..., Any], *sources: Any) -> tuple[Any, ...]:
 
 def bind(fn: Callable[..., Any], *sources: Any) -> Callable[..., Any]:
     """fn with its constants from `sources` filled in: a callable of its per-tick inputs only."""
-    return functools.partial(fn, *constants(fn, *sources))
+    return with_constants(fn, constants(fn, *sources))
+
+
+def with_constants(fn: Callable[..., Any], values: tuple[Any, ...]) -> Callable[..., Any]:
+    """fn with `values` (its constants, in the order of `constant_names(fn)`) as their default values.
+
+    A plain function sharing fn's code: CPython calls it as fast as fn itself. It must be called
+    with all of fn's per-tick inputs, positionally (the classes' hot paths do exactly that).
+    """
+    names = constant_names(fn)
+    if len(values) != len(names) or fn.__defaults__ or fn.__kwdefaults__:
+        raise ParameterError(f"{fn.__name__} takes {len(names)} constants without defaults, got {len(values)}")
+    bound = types.FunctionType(fn.__code__, fn.__globals__, fn.__name__, tuple(values), fn.__closure__)
+    bound.__qualname__, bound.__doc__ = fn.__qualname__, fn.__doc__
+    return bound

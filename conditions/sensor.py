@@ -2,12 +2,14 @@
 
     measured = q(clip(lowpass(i + offset + noise), +-range)),   q(x) = resolution * round(x / resolution)
 The noise is drawn in blocks from a numpy Generator seeded from the parameters, so a run is
-reproducible and the per-tick cost is one list lookup.
+reproducible and the per-tick cost is one step of an iterator over them.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
@@ -23,8 +25,8 @@ def filter_alpha(cutoff_hz: float, dt: float) -> float:
 
 
 @scalar(inputs=3)
-def sensor_sample(enabled: bool, offset_a: float, alpha: float, range_a: float, resolution_a: float,
-                  y: float, current: float, noise: float) -> tuple[float, float]:
+def sensor_sample(y: float, current: float, noise: float,
+                  enabled: bool, offset_a: float, alpha: float, range_a: float, resolution_a: float) -> tuple[float, float]:
     """One sample for the true current [A] with this tick's noise: (filter state, measured current)."""
     if not enabled:
         return y, current
@@ -33,7 +35,7 @@ def sensor_sample(enabled: bool, offset_a: float, alpha: float, range_a: float, 
     return y, (resolution_a * round(ys / resolution_a) if resolution_a > 0.0 else ys)
 
 
-def noise_blocks(p: SensorParams):
+def noise_blocks(p: SensorParams) -> Iterator[list[float]]:
     """The sensor's noise, block after block of _BLOCK samples, from its seeded generator."""
     rng = np.random.default_rng(p.seed)
     while True:
@@ -43,7 +45,7 @@ def noise_blocks(p: SensorParams):
 class CurrentSensor:
     """A stateful sensor sampled once per tick; `reset()` restarts its filter and noise stream."""
 
-    __slots__ = ("p", "_sample", "_y", "_blocks", "_noise", "_i", "_noisy")
+    __slots__ = ("p", "_sample", "_y", "_noise", "_noisy")
 
     def __init__(self, p: SensorParams, dt: float) -> None:
         self.p = p
@@ -54,18 +56,10 @@ class CurrentSensor:
     def reset(self) -> None:
         """Filter at zero, noise stream back to its start."""
         self._y = 0.0
-        self._blocks = noise_blocks(self.p)
-        self._noise: list[float] = []
-        self._i = 0
+        # sample after sample of the blocks (zeros when it adds no noise)
+        self._noise = itertools.chain.from_iterable(noise_blocks(self.p)) if self._noisy else itertools.repeat(0.0)
 
     def measure(self, current: float) -> float:
         """One sample of the sensor for the true current [A]."""
-        noise = 0.0
-        if self._noisy:
-            i = self._i
-            if i >= len(self._noise):
-                self._noise, i = next(self._blocks), 0
-            noise = self._noise[i]
-            self._i = i + 1
-        self._y, measured = self._sample(self._y, current, noise)
+        self._y, measured = self._sample(self._y, current, next(self._noise))
         return measured

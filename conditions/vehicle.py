@@ -19,10 +19,10 @@ from conditions.tyre import brush_force_and_trail
 
 @scalar(inputs=6)
 def vehicle_step(
+    vy: float, r: float, alpha_f: float, alpha_r: float, delta: float, dt: float,
     speed: float, cg_to_front: float, cg_to_rear: float, relaxation_length: float, cornering_front: float,
     cornering_rear: float, mass: float, yaw_inertia: float, pneumatic_trail: float, caster_trail: float,
     grip_front: float, grip_rear: float, kingpin_stiffness: float,
-    vy: float, r: float, alpha_f: float, alpha_r: float, delta: float, dt: float,
 ) -> tuple[float, float, float, float, float, float, float, float, float]:
     """One dt at steer angle delta: (vy, r, alpha_f, alpha_r, F_f, F_r, a_y, trail, aligning moment) after it.
 

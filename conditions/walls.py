@@ -77,8 +77,8 @@ class WallParams:
 
 
 @scalar(inputs=2)
-def lock_torque(lock_angle: float, k_lock: float, damping: float, cutoff_margin: float, damping_ramp: float,
-                preload: float, theta: float, omega: float) -> float:
+def lock_torque(theta: float, omega: float, lock_angle: float, k_lock: float, damping: float, cutoff_margin: float,
+                damping_ramp: float, preload: float) -> float:
     """The walls' torque on the handwheel [N m, +CCW] at angle theta [rad] and rate omega [rad/s] (eq. 10)."""
     if -lock_angle <= theta <= lock_angle:
         return 0.0
@@ -96,4 +96,4 @@ def lock_torque(lock_angle: float, k_lock: float, damping: float, cutoff_margin:
 
 def wall_torque(theta: float, omega: float, walls: WallParams) -> float:
     """`lock_torque` of the walls `walls`."""
-    return lock_torque(*constants(lock_torque, walls), theta, omega)
+    return lock_torque(theta, omega, *constants(lock_torque, walls))

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
-import functools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar, Protocol
 
-from conditions.scalar import constants, scalar
+from conditions.scalar import constants, scalar, with_constants
 from conditions.walls import WallParams, lock_torque
 
 
@@ -35,7 +34,7 @@ class LawBase:
     """A registered law: its parameters, its scalar torque function, the walls, `torque`, `to_mapping`.
 
     A law class names `torque_fn`, a `@scalar(inputs=4)` function
-    `(<constants>, theta, omega, current, speed) -> tau_motor` whose constants are named after the
+    `(theta, omega, current, speed, <constants>) -> tau_motor` whose constants are named after the
     fields (or properties) of its `Params`; that one function is the law's physics, called here
     and compiled by the kernel. The walls, when the law's `walls` flag is on, are added to it.
     """
@@ -50,8 +49,8 @@ class LawBase:
         self.walls = (walls or WallParams()) if getattr(self.params, "walls", False) else None
         self._args = constants(type(self).torque_fn, self.params)
         self._wall_args = constants(lock_torque, self.walls) if self.walls is not None else ()
-        self._law = functools.partial(type(self).torque_fn, *self._args)
-        self._wall = functools.partial(lock_torque, *self._wall_args)
+        self._law = with_constants(type(self).torque_fn, self._args)  # bound once: a direct call per tick
+        self._wall = with_constants(lock_torque, self._wall_args) if self.walls is not None else None
         self._lock = self.walls.lock_angle if self.walls is not None else math.inf
 
     @property

@@ -45,17 +45,17 @@ class CurrentBasedParams:
 
 
 @scalar(inputs=3)
-def assist_torque(ka: float, kv: float, friction_band: float, theta: float, omega: float, speed: float) -> float:
+def assist_torque(theta: float, omega: float, speed: float, ka: float, kv: float, friction_band: float) -> float:
     """tau_assist of eq. (7) [N m], with sign(theta)*theta^2 and the saturated sign of omega."""
     return ka * theta * abs(theta) - saturated_sign(omega, friction_band) * kv * speed * 3.6
 
 
 @scalar(inputs=4)
-def current_based_torque(g_feel: float, kt: float, ka: float, kv: float, kfc: float, friction_band: float,
-                         assist: bool, damping_free_control: bool,
-                         theta: float, omega: float, current: float, speed: float) -> float:
+def current_based_torque(theta: float, omega: float, current: float, speed: float,
+                         g_feel: float, kt: float, ka: float, kv: float, kfc: float, friction_band: float,
+                         assist: bool, damping_free_control: bool) -> float:
     """-G_feel*(K_t*i - tau_assist) + T_fc [N m] (eqs. 6-8, the walls apart)."""
-    tau_assist = assist_torque(ka, kv, friction_band, theta, omega, speed) if assist else 0.0
+    tau_assist = assist_torque(theta, omega, speed, ka, kv, friction_band) if assist else 0.0
     return -g_feel * (kt * current - tau_assist) - kfc * (omega if damping_free_control else theta)
 
 
@@ -70,4 +70,4 @@ class CurrentBasedLaw(LawBase):
     def assist_torque(self, theta: float, omega: float, speed: float) -> float:
         """tau_assist of eq. (7) [N m] (0 with the assist off)."""
         p = self.params
-        return assist_torque(p.ka, p.kv, p.friction_band, theta, omega, speed) if p.assist else 0.0
+        return assist_torque(theta, omega, speed, p.ka, p.kv, p.friction_band) if p.assist else 0.0

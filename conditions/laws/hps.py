@@ -37,7 +37,7 @@ class HpsParams:
 
 
 @scalar(inputs=1)
-def boost(boost_park: float, boost_high: float, boost_speed_kmh: float, speed: float) -> float:
+def boost(speed: float, boost_park: float, boost_high: float, boost_speed_kmh: float) -> float:
     """K_b(v) [1/(N m)] at speed [m/s]."""
     return boost_high + (boost_park - boost_high) * math.exp(-speed * 3.6 / boost_speed_kmh)
 
@@ -51,11 +51,11 @@ def driver_torque(load: float, kb: float) -> float:
 
 
 @scalar(inputs=4)
-def hps_torque(kt: float, efficiency: float, boost_park: float, boost_high: float, boost_speed_kmh: float,
-               column_friction: float, friction_band: float, theta: float, omega: float, current: float,
-               speed: float) -> float:
+def hps_torque(theta: float, omega: float, current: float, speed: float,
+               kt: float, efficiency: float, boost_park: float, boost_high: float, boost_speed_kmh: float,
+               column_friction: float, friction_band: float) -> float:
     """-tau_d(K_t*eta*i) - F_col*sgn_s(omega) [N m]."""
-    kb = boost(boost_park, boost_high, boost_speed_kmh, speed)
+    kb = boost(speed, boost_park, boost_high, boost_speed_kmh)
     return -driver_torque(kt * efficiency * current, kb) - column_friction * saturated_sign(omega, friction_band)
 
 
@@ -70,7 +70,7 @@ class HpsLaw(LawBase):
     def boost(self, speed: float) -> float:
         """K_b(v) [1/(N m)] at speed [m/s]."""
         p = self.params
-        return boost(p.boost_park, p.boost_high, p.boost_speed_kmh, speed)
+        return boost(speed, p.boost_park, p.boost_high, p.boost_speed_kmh)
 
     def driver_torque(self, load: float, speed: float) -> float:
         """The torsion-bar torque [N m] that, with the assist, balances the pinion load [N m]."""

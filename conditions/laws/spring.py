@@ -26,7 +26,7 @@ class SpringParams:
 
 
 @scalar(inputs=4)
-def spring_torque(stiffness: float, damping: float, theta: float, omega: float, current: float, speed: float) -> float:
+def spring_torque(theta: float, omega: float, current: float, speed: float, stiffness: float, damping: float) -> float:
     """-k*theta - c*omega [N m]."""
     return -stiffness * theta - damping * omega
 

@@ -55,7 +55,7 @@ class TorqueMapParams:
 
 
 @scalar(inputs=1)
-def speed_gain(k_beta: float, vmax_kmh: float, t_in: float, speed: float) -> float:
+def speed_gain(speed: float, k_beta: float, vmax_kmh: float, t_in: float) -> float:
     """y_V of eq. (4) at speed [m/s]."""
     x = speed * 3.6
     x = 0.0 if x < 0.0 else (vmax_kmh if x > vmax_kmh else x)
@@ -63,16 +63,16 @@ def speed_gain(k_beta: float, vmax_kmh: float, t_in: float, speed: float) -> flo
 
 
 @scalar(inputs=4)
-def torque_map_torque(k_alpha: float, k_beta: float, vmax_kmh: float, t_in: float, linear_angle: float,
-                      compensation: float, wheel_damping: float, wheel_friction: float, friction_band: float,
-                      theta: float, omega: float, current: float, speed: float) -> float:
+def torque_map_torque(theta: float, omega: float, current: float, speed: float,
+                      k_alpha: float, k_beta: float, vmax_kmh: float, t_in: float, linear_angle: float,
+                      compensation: float, wheel_damping: float, wheel_friction: float, friction_band: float) -> float:
     """-y_SW(theta) * y_V(speed) [N m] (eqs. 3-4), plus the closed torque loop's compensation."""
     a = abs(theta)
     if a < linear_angle:
         y_sw = k_alpha / math.sqrt(linear_angle) * theta
     else:
         y_sw = math.copysign(k_alpha * math.sqrt(a), theta)
-    tau = -y_sw * speed_gain(k_beta, vmax_kmh, t_in, speed)
+    tau = -y_sw * speed_gain(speed, k_beta, vmax_kmh, t_in)
     if compensation > 0.0:
         tau = tau + compensation * (wheel_damping * omega + wheel_friction * saturated_sign(omega, friction_band))
     return tau
@@ -89,4 +89,4 @@ class TorqueMapLaw(LawBase):
     def speed_gain(self, speed: float) -> float:
         """y_V of eq. (4) at speed [m/s]."""
         p = self.params
-        return speed_gain(p.k_beta, p.vmax_kmh, p.t_in, speed)
+        return speed_gain(speed, p.k_beta, p.vmax_kmh, p.t_in)
