@@ -86,11 +86,19 @@ class RoadwheelPlant:
     def advance(self, theta_hw: float, omega_hw: float) -> float:
         """Advance one dt following the handwheel; returns the measured current [A] (fast path)."""
         dt = self.dt
-        tau_a = self.vehicle.step(self.theta_p / self.ratio, dt) / self.ratio if self.contact else 0.0
+        if self.contact:  # the vehicle and tyres at the roadwheel's steer angle: the aligning moment
+            v = self.vehicle
+            v.vy, v.r, v.alpha_f, v.alpha_r, v.force_f, v.force_r, v.lateral_accel, v.trail, v.moment = v.step(
+                v.vy, v.r, v.alpha_f, v.alpha_r, self.theta_p / self.ratio, dt)
+            tau_a = v.moment / self.ratio
+        else:
+            tau_a = 0.0
         self.theta_p, self.omega_p, self.tau_rw, self.error, current = self._rw(
             theta_hw, omega_hw, self.theta_p, self.omega_p, tau_a + self.external_torque, dt)
         self.tau_a, self.current = tau_a, current
-        self.current_measured = measured = self.sensor.measure(current)
+        s = self.sensor
+        s.y, measured = s.sample(s.y, current, next(s.noise))
+        self.current_measured = measured
         return measured
 
     def output(self) -> RoadwheelOutput:

@@ -43,23 +43,22 @@ def noise_blocks(p: SensorParams) -> Iterator[list[float]]:
 
 
 class CurrentSensor:
-    """A stateful sensor sampled once per tick; `reset()` restarts its filter and noise stream."""
+    """The sensor's state (filter output `y`, the `noise` to come); `RoadwheelPlant.advance` samples it with `sample`.
 
-    __slots__ = ("p", "_sample", "_y", "_noise", "_noisy")
+    `sample` is `sensor_sample` with this sensor's constants bound; `reset()` restarts the filter
+    and the noise stream.
+    """
+
+    __slots__ = ("p", "sample", "y", "noise", "_noisy")
 
     def __init__(self, p: SensorParams, dt: float) -> None:
         self.p = p
-        self._sample = bind(sensor_sample, p, {"alpha": filter_alpha(p.cutoff_hz, dt)})
+        self.sample = bind(sensor_sample, p, {"alpha": filter_alpha(p.cutoff_hz, dt)})
         self._noisy = p.enabled and p.noise_a > 0.0
         self.reset()
 
     def reset(self) -> None:
         """Filter at zero, noise stream back to its start."""
-        self._y = 0.0
+        self.y = 0.0
         # sample after sample of the blocks (zeros when it adds no noise)
-        self._noise = itertools.chain.from_iterable(noise_blocks(self.p)) if self._noisy else itertools.repeat(0.0)
-
-    def measure(self, current: float) -> float:
-        """One sample of the sensor for the true current [A]."""
-        self._y, measured = self._sample(self._y, current, next(self._noise))
-        return measured
+        self.noise = itertools.chain.from_iterable(noise_blocks(self.p)) if self._noisy else itertools.repeat(0.0)

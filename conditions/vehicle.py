@@ -30,27 +30,33 @@ def vehicle_step(
     """
     v, a, b = speed, cg_to_front, cg_to_rear
     k = dt / relaxation_length
-    alpha_f = (alpha_f + k * (v * delta - vy - a * r)) / (1.0 + k * v)
-    alpha_r = (alpha_r + k * (-vy + b * r)) / (1.0 + k * v)
+    relax = 1.0 + k * v
+    alpha_f = (alpha_f + k * (v * delta - vy - a * r)) / relax
+    alpha_r = (alpha_r + k * (-vy + b * r)) / relax
     ff, trail_factor = brush_force_and_trail(alpha_f, cornering_front, grip_front)
     fr, _ = brush_force_and_trail(alpha_r, cornering_rear, grip_rear)
-    vy_new = vy + dt * ((ff + fr) / mass - v * r)
+    a_y = (ff + fr) / mass
+    vy_new = vy + dt * (a_y - v * r)
     r_new = r + dt * (a * ff - b * fr) / yaw_inertia
     trail = pneumatic_trail * trail_factor + caster_trail
     moment = trail * ff + kingpin_stiffness * delta if kingpin_stiffness != 0.0 else trail * ff
-    return vy_new, r_new, alpha_f, alpha_r, ff, fr, (ff + fr) / mass, trail, moment
+    return vy_new, r_new, alpha_f, alpha_r, ff, fr, a_y, trail, moment
 
 
 class SingleTrackVehicle:
-    """The vehicle's lateral state; `step(delta, dt)` returns the kingpin aligning moment [N m]."""
+    """The vehicle's lateral state, after the last `vehicle_step`; `RoadwheelPlant.advance` steps it with `step`.
+
+    `step` is `vehicle_step` with this vehicle's constants bound (a plain function, called directly
+    from the plant's tick: one Python call per tick, not two).
+    """
 
     __slots__ = ("p", "speed", "vy", "r", "alpha_f", "alpha_r", "force_f", "force_r", "lateral_accel", "trail",
-                 "moment", "_step")
+                 "moment", "step")
 
     def __init__(self, p: VehicleParams) -> None:
         self.p = p
         self.speed = p.speed
-        self._step = bind(vehicle_step, p)  # the step with its constants, by name, looked up once
+        self.step = bind(vehicle_step, p)  # the step with its constants, by name, looked up once
         self.reset()
 
     def reset(self) -> None:
@@ -59,9 +65,3 @@ class SingleTrackVehicle:
         self.force_f = self.force_r = self.lateral_accel = 0.0
         self.trail = self.p.pneumatic_trail + self.p.caster_trail
         self.moment = 0.0
-
-    def step(self, delta: float, dt: float) -> float:
-        """Advance dt with roadwheel steer angle delta [rad]; the aligning moment at the kingpins [N m]."""
-        (self.vy, self.r, self.alpha_f, self.alpha_r, self.force_f, self.force_r, self.lateral_accel,
-         self.trail, self.moment) = self._step(self.vy, self.r, self.alpha_f, self.alpha_r, delta, dt)
-        return self.moment

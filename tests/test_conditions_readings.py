@@ -87,9 +87,9 @@ def test_the_restore_switches_of_eqs_2_and_10_and_of_the_derivative():
         _, _, tau, _, current = roadwheel_step(0.1, 2.0, 0.0, 0.5, 0.0, 0.001, *constants(roadwheel_step, rw, MotorParams()))
         assert tau == pytest.approx(expected) and current == pytest.approx(expected / (0.581 * 0.9))  # eq. (5)
     # the kingpin's weight-jacking torque centres even at standstill, where the tyre carries no force
-    parked = SingleTrackVehicle(VehicleParams(speed_kmh=0.0, kingpin_stiffness=40.0))
-    assert parked.step(0.05, 0.001) == pytest.approx(40.0 * 0.05)
-    assert SingleTrackVehicle(VehicleParams(speed_kmh=0.0)).step(0.05, 0.001) == 0.0
+    for kingpin, moment in ((40.0, 40.0 * 0.05), (0.0, 0.0)):
+        parked = SingleTrackVehicle(VehicleParams(speed_kmh=0.0, kingpin_stiffness=kingpin))
+        assert parked.step(0.0, 0.0, 0.0, 0.0, 0.05, 0.001)[-1] == pytest.approx(moment)  # (vy, r, slips, delta, dt)
 
 
 def test_a_study_names_its_reading_and_its_explicit_values_win(tmp_path):
