@@ -1,15 +1,20 @@
 """The `study` command: discovers the subcommands in `study.commands` and runs one.
 
-Bad input ends in one sentence on stderr and a non-zero exit, never a traceback.
+Running a command imports that command's module only (each imports the layers it needs at load
+time). `study --help`, `study` alone and a misspelt command import none of them: the help line of
+each is its module's `HELP`, read from the module's source with `ast`, so the listing costs no
+numpy, scipy or pandas. Bad input ends in one sentence on stderr and a non-zero exit, never a
+traceback.
 """
 
 from __future__ import annotations
 
 import argparse
+import ast
 import importlib
+import importlib.util
 import pkgutil
 import sys
-from types import ModuleType
 
 import study.commands
 from study import __version__
@@ -25,27 +30,39 @@ def command_names() -> list[str]:
     return sorted(names, key=lambda n: (ORDER.index(n) if n in ORDER else len(ORDER), n))
 
 
-def _command_modules(argv: list[str] | None) -> dict[str, ModuleType]:
-    """The command being run only (each imports the layers it needs at load time), or all of them for the help."""
-    names = command_names()
-    chosen = next((a for a in argv if not a.startswith("-")), None) if argv is not None else None
-    if chosen in names:
-        names = [chosen]
-    return {name: importlib.import_module(f"study.commands.{name}") for name in names}
+def command_help(name: str) -> str:
+    """The one-line `HELP` of the command `name`, read from its module's source without importing the module.
+
+    A module without a literal `HELP` string is listed with the first line of its docstring.
+    """
+    spec = importlib.util.find_spec(f"{study.commands.__name__}.{name}")
+    source = spec.loader.get_source(spec.name) if spec is not None and spec.loader is not None else None
+    tree = ast.parse(source or "")
+    for node in tree.body:
+        if (isinstance(node, ast.Assign) and any(isinstance(t, ast.Name) and t.id == "HELP" for t in node.targets)
+                and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)):
+            return node.value.value
+    return (ast.get_docstring(tree) or "").strip().partition("\n")[0]
 
 
 def build_parser(argv: list[str] | None = None) -> argparse.ArgumentParser:
-    """The parser of every subcommand, or (given the command line) of the one it names."""
+    """The parser of the command the command line names (its module imported), else every command's help line only."""
     parser = argparse.ArgumentParser(
         prog="study",
         description="Run and analyse the steer-by-wire steering-feel study.",
     )
     parser.add_argument("--version", action="version", version=f"study {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name, module in _command_modules(argv).items():
-        p = sub.add_parser(name, help=module.HELP, description=module.HELP)
+    names = command_names()
+    chosen = next((a for a in argv if not a.startswith("-")), None) if argv is not None else None
+    if chosen in names:
+        module = importlib.import_module(f"{study.commands.__name__}.{chosen}")
+        p = sub.add_parser(chosen, help=module.HELP, description=module.HELP)
         module.add_arguments(p)
         p.set_defaults(_run=module.run)
+    else:  # the listing (or argparse's refusal of an unknown command): no command module is imported
+        for name in names:
+            sub.add_parser(name, help=command_help(name))
     return parser
 
 
