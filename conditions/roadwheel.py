@@ -12,7 +12,7 @@ theta_p = N * delta is the roadwheel angle referred to the pinion; `theta_rw` re
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from conditions.handwheel import stick_slip_step
 from conditions.params import PlantParams
@@ -42,9 +42,12 @@ def roadwheel_step(
     return theta_p, omega_p, tau, err, tau * (1.0 / (kt_output * efficiency))
 
 
-@dataclass(frozen=True, slots=True)
-class RoadwheelOutput:
-    """One tick of the roadwheel side (SI units, +CCW; torques referred to the pinion)."""
+class RoadwheelOutput(NamedTuple):
+    """One tick of the roadwheel side (SI units, +CCW; torques referred to the pinion).
+
+    An immutable record made every control tick: a named tuple is built in a fraction of a frozen
+    dataclass's time (which sets each field through object.__setattr__).
+    """
 
     theta_rw: float  # roadwheel steer angle delta [rad]
     omega_rw: float  # its rate [rad/s]

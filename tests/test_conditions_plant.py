@@ -132,7 +132,7 @@ def test_standstill_is_well_behaved():
     plant = RoadwheelPlant(p)
     for k in range(2000):
         out = plant.step(math.sin(k * 0.003), math.cos(k * 0.003) * 3)
-        assert all(math.isfinite(x) for x in dataclasses.astuple(out))
+        assert all(math.isfinite(x) for x in out)
     assert out.aligning_torque == 0.0 and out.lateral_accel == 0.0
 
 

@@ -5,16 +5,14 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
-from typing import Any, ClassVar, Protocol
+from typing import Any, ClassVar, NamedTuple, Protocol
 
 from conditions.scalar import constants, scalar, with_constants
 from conditions.walls import WallParams, lock_torque
 
 
-@dataclass(frozen=True, slots=True)
-class LawInput:
-    """One tick's measurements, SI units, positive counter-clockwise."""
+class LawInput(NamedTuple):
+    """One tick's measurements, SI units, positive counter-clockwise (immutable; a named tuple, cheap to build every tick)."""
 
     theta: float  # handwheel angle [rad]
     omega: float  # handwheel angular velocity [rad/s]
