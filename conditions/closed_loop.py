@@ -161,8 +161,8 @@ def _python_arrays(law, params, n, th_path, om_path, hand, hand_table, theta, om
     torque = fast if fast is not None else (lambda th, om, i, v: law.torque(LawInput(th, om, i, v)))
     advance = plant.advance
     motion = th_path is not None
-    if motion:
-        th_path, om_path = th_path.tolist(), om_path.tolist()
+    if motion:  # the motion's next sample of each tick
+        th_path, om_path = th_path[1:].tolist(), om_path[1:].tolist()
     table = hand_table.tolist() if hand_table is not None else None
     wheel = bind(stick_slip_step, params.handwheel)
     wheel_motion = bind(motion_hand_torque, params.handwheel)
@@ -173,13 +173,13 @@ def _python_arrays(law, params, n, th_path, om_path, hand, hand_table, theta, om
     r_th, r_om, r_law, r_hand = rec["theta"], rec["omega"], rec["tau_law"], rec["tau_hand"]
     r_thp, r_omp, r_trw, r_ta = rec["theta_p"], rec["omega_p"], rec["tau_rw"], rec["tau_a"]
     r_i, r_im, r_ay, r_err = rec["current"], rec["current_measured"], rec["lateral_accel"], rec["error"]
-    vehicle, contact = plant.vehicle, plant.contact
+    vehicle = plant.vehicle  # at rest, lateral_accel 0, without tyre contact
 
     for k in range(n):
         i_meas = advance(theta, omega)
         tau = torque(theta, omega, i_meas, speed)
         if motion:
-            th_next, om_next = th_path[k + 1], om_path[k + 1]
+            th_next, om_next = th_path[k], om_path[k]
             tau_h = wheel_motion(omega, om_next, tau, dt)
         else:
             if table is not None:
@@ -187,9 +187,18 @@ def _python_arrays(law, params, n, th_path, om_path, hand, hand_table, theta, om
             else:
                 tau_h = hand(k * dt, theta, omega) if hand is not None else 0.0
             th_next, om_next = wheel(theta, omega, tau + tau_h, dt)
-        r_th[k], r_om[k], r_law[k], r_hand[k] = theta, omega, tau, tau_h
-        r_thp[k], r_omp[k], r_trw[k], r_ta[k] = plant.theta_p, plant.omega_p, plant.tau_rw, plant.tau_a
-        r_i[k], r_im[k], r_err[k] = plant.current, i_meas, plant.error
-        r_ay[k] = vehicle.lateral_accel if contact else 0.0
+        # one store a statement (a multiple assignment of four builds and unpacks a tuple every tick)
+        r_th[k] = theta
+        r_om[k] = omega
+        r_law[k] = tau
+        r_hand[k] = tau_h
+        r_thp[k] = plant.theta_p
+        r_omp[k] = plant.omega_p
+        r_trw[k] = plant.tau_rw
+        r_ta[k] = plant.tau_a
+        r_i[k] = plant.current
+        r_im[k] = i_meas
+        r_err[k] = plant.error
+        r_ay[k] = vehicle.lateral_accel
         theta, omega = th_next, om_next
     return {k: np.asarray(v, dtype=float) for k, v in rec.items()}
