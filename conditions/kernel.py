@@ -105,7 +105,10 @@ def compiled(fn: Callable[..., Any], law: Callable[..., Any] | None = None) -> A
     saved = numba.config.CACHE_DIR
     numba.config.CACHE_DIR = str(cache_dir(*_outside_sources(law or fn)))  # read once, when the dispatcher makes its cache
     try:
-        _COMPILED[key] = numba.njit(cache=True)(copy)
+        if fn is _run:  # the loop, with every function it calls linked in, is what the cache keeps
+            _COMPILED[key] = numba.njit(cache=True)(copy)
+        else:  # called only from compiled code: no Python entry point to build, no cache entry of its own
+            _COMPILED[key] = numba.njit(no_cpython_wrapper=True, no_cfunc_wrapper=True)(copy)
     finally:
         numba.config.CACHE_DIR = saved
     return _COMPILED[key]

@@ -217,10 +217,12 @@ def test_the_compiled_cache_lives_outside_the_source_tree(tmp_path, monkeypatch)
 
     source = Path(conditions.__file__).resolve().parent
     simulate(make_law("current_based"), DEFAULT, duration=0.1, theta0=0.1)
-    assert kernel._COMPILED  # the kernel and the scalar functions it calls
-    for dispatcher in kernel._COMPILED.values():
+    loops = [d for (fn, _), d in kernel._COMPILED.items() if fn is kernel._run]
+    assert loops and len(kernel._COMPILED) > len(loops)  # the kernel and the scalar functions it calls
+    for dispatcher in loops:  # the loop is cached with the functions it calls linked in; they have no entry
         where = Path(dispatcher.stats.cache_path).resolve()
         assert kernel.cache_dir().resolve() in where.parents and source not in where.parents
+    assert all(d.stats.cache_path is None for d in kernel._COMPILED.values() if d not in loops)
     kernel.cache_dir.cache_clear()
     monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
