@@ -91,7 +91,7 @@ class RoadwheelPlant:
         dt = self.dt
         if self.contact:  # the vehicle and tyres at the roadwheel's steer angle: the aligning moment
             v = self.vehicle
-            v.vy, v.r, v.alpha_f, v.alpha_r, v.force_f, v.force_r, v.lateral_accel, v.trail, v.moment = v.step(
+            v.vy, v.r, v.alpha_f, v.alpha_r, v.force_f, v.force_r, v.lateral_accel, v.trail, v.moment = v.step_fn(
                 v.vy, v.r, v.alpha_f, v.alpha_r, self.theta_p / self.ratio, dt)
             tau_a = v.moment / self.ratio
         else:
@@ -100,7 +100,7 @@ class RoadwheelPlant:
             theta_hw, omega_hw, self.theta_p, self.omega_p, tau_a + self.external_torque, dt)
         self.tau_a, self.current = tau_a, current
         s = self.sensor
-        s.y, measured = s.sample(s.y, current, next(s.noise))
+        s.y, measured = s.sample_fn(s.y, current, next(s.noise))
         self.current_measured = measured
         return measured
 

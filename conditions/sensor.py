@@ -43,17 +43,17 @@ def noise_blocks(p: SensorParams) -> Iterator[list[float]]:
 
 
 class CurrentSensor:
-    """The sensor's state (filter output `y`, the `noise` to come); `RoadwheelPlant.advance` samples it with `sample`.
+    """The sensor's state (filter output `y`, the `noise` to come); `RoadwheelPlant.advance` samples it with `sample_fn`.
 
-    `sample` is `sensor_sample` with this sensor's constants bound; `reset()` restarts the filter
-    and the noise stream.
+    `sample_fn` is `sensor_sample` with this sensor's constants bound (all three inputs, y, current
+    and noise, positionally); `reset()` restarts the filter and the noise stream.
     """
 
-    __slots__ = ("p", "sample", "y", "noise", "_noisy")
+    __slots__ = ("p", "sample_fn", "y", "noise", "_noisy")
 
     def __init__(self, p: SensorParams, dt: float) -> None:
         self.p = p
-        self.sample = bind(sensor_sample, p, {"alpha": filter_alpha(p.cutoff_hz, dt)})
+        self.sample_fn = bind(sensor_sample, p, {"alpha": filter_alpha(p.cutoff_hz, dt)})
         self._noisy = p.enabled and p.noise_a > 0.0
         self.reset()
 

@@ -44,19 +44,20 @@ def vehicle_step(
 
 
 class SingleTrackVehicle:
-    """The vehicle's lateral state, after the last `vehicle_step`; `RoadwheelPlant.advance` steps it with `step`.
+    """The vehicle's lateral state, after the last `vehicle_step`; `RoadwheelPlant.advance` steps it with `step_fn`.
 
-    `step` is `vehicle_step` with this vehicle's constants bound (a plain function, called directly
-    from the plant's tick: one Python call per tick, not two).
+    `step_fn` is `vehicle_step` with this vehicle's constants bound (a plain function, called
+    directly from the plant's tick: one Python call per tick, not two); it takes all six inputs
+    (vy, r, alpha_f, alpha_r, delta, dt), positionally.
     """
 
     __slots__ = ("p", "speed", "vy", "r", "alpha_f", "alpha_r", "force_f", "force_r", "lateral_accel", "trail",
-                 "moment", "step")
+                 "moment", "step_fn")
 
     def __init__(self, p: VehicleParams) -> None:
         self.p = p
         self.speed = p.speed
-        self.step = bind(vehicle_step, p)  # the step with its constants, by name, looked up once
+        self.step_fn = bind(vehicle_step, p)  # the step with its constants, by name, looked up once
         self.reset()
 
     def reset(self) -> None:

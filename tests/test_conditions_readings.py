@@ -89,7 +89,7 @@ def test_the_restore_switches_of_eqs_2_and_10_and_of_the_derivative():
     # the kingpin's weight-jacking torque centres even at standstill, where the tyre carries no force
     for kingpin, moment in ((40.0, 40.0 * 0.05), (0.0, 0.0)):
         parked = SingleTrackVehicle(VehicleParams(speed_kmh=0.0, kingpin_stiffness=kingpin))
-        assert parked.step(0.0, 0.0, 0.0, 0.0, 0.05, 0.001)[-1] == pytest.approx(moment)  # (vy, r, slips, delta, dt)
+        assert parked.step_fn(0.0, 0.0, 0.0, 0.0, 0.05, 0.001)[-1] == pytest.approx(moment)  # (vy, r, slips, delta, dt)
 
 
 def test_a_study_names_its_reading_and_its_explicit_values_win(tmp_path):
