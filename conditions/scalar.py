@@ -7,8 +7,8 @@ very same function with numba for the fast simulation. `@scalar(inputs=n)` marks
 also compiles the scalar functions it calls; `constants(fn, *sources)` reads those constants from
 the parameter dataclasses by the function's argument names, so no caller passes them by position,
 and `bind(fn, *sources)` is fn with them filled in (what the classes call every tick). The inputs
-come first so that the bound function is fn itself with its constants as default values: calling
-it costs what a direct call costs (a `functools.partial` costs an extra C-level trip per call,
+come first so that the bound function can be fn's own code with the constants as its default
+values: calling it costs what a direct call costs (a `functools.partial` costs an extra C-level trip per call,
 several times per simulated tick).
 """
 
