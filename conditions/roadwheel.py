@@ -12,7 +12,7 @@ theta_p = N * delta is the roadwheel angle referred to the pinion; `theta_rw` re
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from conditions.handwheel import stick_slip_step
 from conditions.params import PlantParams
@@ -23,9 +23,9 @@ from conditions.vehicle import SingleTrackVehicle
 
 @scalar(inputs=6)
 def roadwheel_step(
+    theta_hw: float, omega_hw: float, theta_p: float, omega_p: float, load: float, dt: float,
     kp: float, kd: float, derivative_on_error: bool, torque_limit: float, inertia: float, damping: float,
     coulomb: float, stiction: float, kt_output: float, efficiency: float,
-    theta_hw: float, omega_hw: float, theta_p: float, omega_p: float, load: float, dt: float,
 ) -> tuple[float, float, float, float, float]:
     """The PD position controller, eq. (2) for one dt under `load` (aligning plus external torque), eq. (5).
 
@@ -38,13 +38,16 @@ def roadwheel_step(
         tau = torque_limit
     elif tau < -torque_limit:
         tau = -torque_limit
-    theta_p, omega_p = stick_slip_step(inertia, damping, coulomb, stiction, theta_p, omega_p, tau - load, dt)
+    theta_p, omega_p = stick_slip_step(theta_p, omega_p, tau - load, dt, inertia, damping, coulomb, stiction)
     return theta_p, omega_p, tau, err, tau * (1.0 / (kt_output * efficiency))
 
 
-@dataclass(frozen=True, slots=True)
-class RoadwheelOutput:
-    """One tick of the roadwheel side (SI units, +CCW; torques referred to the pinion)."""
+class RoadwheelOutput(NamedTuple):
+    """One tick of the roadwheel side (SI units, +CCW; torques referred to the pinion).
+
+    An immutable record made every control tick: a named tuple is built in a fraction of a frozen
+    dataclass's time (which sets each field through object.__setattr__).
+    """
 
     theta_rw: float  # roadwheel steer angle delta [rad]
     omega_rw: float  # its rate [rad/s]
@@ -86,12 +89,20 @@ class RoadwheelPlant:
     def advance(self, theta_hw: float, omega_hw: float) -> float:
         """Advance one dt following the handwheel; returns the measured current [A] (fast path)."""
         dt = self.dt
-        tau_a = self.vehicle.step(self.theta_p / self.ratio, dt) / self.ratio if self.contact else 0.0
-        self.theta_p, self.omega_p, self.tau_rw, self.error, self.current = self._rw(
+        if self.contact:  # the vehicle and tyres at the roadwheel's steer angle: the aligning moment
+            v = self.vehicle
+            v.vy, v.r, v.alpha_f, v.alpha_r, v.force_f, v.force_r, v.lateral_accel, v.trail, v.moment = v.step_fn(
+                v.vy, v.r, v.alpha_f, v.alpha_r, self.theta_p / self.ratio, dt)
+            tau_a = v.moment / self.ratio
+        else:
+            tau_a = 0.0
+        self.theta_p, self.omega_p, self.tau_rw, self.error, current = self._rw(
             theta_hw, omega_hw, self.theta_p, self.omega_p, tau_a + self.external_torque, dt)
-        self.tau_a = tau_a
-        self.current_measured = self.sensor.measure(self.current)
-        return self.current_measured
+        self.tau_a, self.current = tau_a, current
+        s = self.sensor
+        s.y, measured = s.sample_fn(s.y, current, next(s.noise))
+        self.current_measured = measured
+        return measured
 
     def output(self) -> RoadwheelOutput:
         """The state after the last step as a RoadwheelOutput."""
