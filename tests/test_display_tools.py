@@ -38,8 +38,11 @@ def test_study_screenshots_writes_one_picture_per_phase(tmp_path, chromium, caps
 @pytest.mark.slow
 def test_the_display_benchmark_measures_every_figure_in_one_run(chromium):
     figures = bench_display.run(quick=True)
-    latency = figures["display_latency_ms_p99"]
-    assert latency["frames"] > 0 and latency["median"] > 0 and latency["baseline"]["median"] > 0
+    for key, placement in (("display_latency_ms_p99", "pinned off the loop's CPU"),
+                           ("display_latency_same_cpu_ms_p99", "free to run on every CPU")):
+        latency = figures[key]
+        assert latency["frames"] > 0 and latency["median"] > 0 and latency["baseline"]["median"] > 0
+        assert placement in latency["description"]
     for key, placement in (("display_lateness_cost_us", "pinned off the loop's CPU"),
                            ("display_lateness_cost_same_cpu_us", "free to run on every CPU")):
         cost = figures[key]

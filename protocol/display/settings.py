@@ -8,6 +8,7 @@ from dataclasses import asdict, dataclass, field, fields
 from typing import Any
 
 from conditions.errors import ParameterError
+from conditions.fields import refuse_unknown
 
 #: The trial types whose angle-to-screen scale is configurable (protocol.trials.TRIAL_TYPES).
 SCALED_TYPES = ("familiarisation", "return", "lock", "sweep")
@@ -37,10 +38,7 @@ class DisplaySettings:
             return cls()
         if not isinstance(mapping, Mapping):
             raise ParameterError(f"display must be a table, got {type(mapping).__name__}")
-        known = {f.name for f in fields(cls)}
-        unknown = sorted(str(k) for k in mapping if k not in known)
-        if unknown:
-            raise ParameterError(f"display.{unknown[0]} is not a display setting; known: {', '.join(sorted(known))}")
+        refuse_unknown(mapping, [f.name for f in fields(cls)], "display", "a display setting")
         m = dict(mapping)
         return cls(
             rate_hz=_number(m, "rate_hz", 60.0, 1.0, 240.0),
@@ -76,9 +74,7 @@ def _table(m: Mapping, key: str, defaults: Mapping[str, float], lo: float, hi: f
     value = m.get(key, {})
     if not isinstance(value, Mapping):
         raise ParameterError(f"display.{key} must be a table ({', '.join(defaults)}), got {value!r}")
-    unknown = sorted(str(k) for k in value if k not in defaults)
-    if unknown:
-        raise ParameterError(f"display.{key}.{unknown[0]} is not known; known: {', '.join(defaults)}")
+    refuse_unknown(value, defaults, f"display.{key}", "known")
     merged = {**defaults, **value}
     return {k: _checked(f"display.{key}.{k}", merged[k], lo, hi) for k in defaults}
 

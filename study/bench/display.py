@@ -12,8 +12,11 @@ machine load:
   included: the worst case of a browser on the loop's own 2-core computer (informational).
 - display_latency_ms_p99: from a state's tick to the page's report of drawing it in
   requestAnimationFrame (the stamp the page echoes back; an upper bound of tick-to-draw), p99
-  over the connected blocks, at the default 60 Hz (target <= 25 ms); baseline: the page's own
-  median frame interval measured in the same frames.
+  over the connected blocks with the browser off the loop's CPU (the placement the lateness
+  target is measured in; all blocks when it cannot be pinned), at the default 60 Hz (target <=
+  25 ms); baseline: the page's own median frame interval measured in the same frames.
+- display_latency_same_cpu_ms_p99: the same over the blocks with the browser free on every CPU
+  (informational, as display_lateness_cost_same_cpu_us).
 - display_publish_us: what the loop pays per tick to publish its state (DisplayHub.tick: one
   seqlock write into the shared block); baseline: the reference store it replaced, same run.
 The browser figures carry the 1-minute load average at the start and the end of their run.
@@ -38,7 +41,8 @@ from protocol.display.shots import chromium_path
 from protocol.trials import SweepTrial
 from study.bench.loop import PERIOD, _loop
 
-BROWSER_KEYS = ("display_lateness_cost_us", "display_lateness_cost_same_cpu_us", "display_latency_ms_p99")
+BROWSER_KEYS = ("display_lateness_cost_us", "display_lateness_cost_same_cpu_us", "display_latency_ms_p99",
+                "display_latency_same_cpu_ms_p99")
 AWAY = "the browser's processes pinned off the loop's CPU (emulating a tablet or another computer)"
 SAME = "the browser's processes free to run on every CPU, the loop's included (a browser on the loop's computer)"
 
@@ -156,6 +160,20 @@ def _cost(with_page: list[float], without: list[float], repeats: int, what: str,
     return out
 
 
+def _latency(latency: list[float], frames: list[float], repeats: int, what: str, target: str | None) -> dict:
+    p99 = float(np.percentile(latency, 99)) if latency else math.nan
+    frame_median = statistics.median(frames) if frames else math.nan
+    out = {
+        "median": p99, "unit": "ms", "repeats": repeats, "frames": len(latency),
+        "description": f"tick to the page's report of its draw, p99, {what}",
+        "baseline": {"name": "the page's median frame interval, same frames", "median": frame_median},
+        "ratio": p99 / frame_median if frame_median else math.inf,
+    }  # fmt: skip
+    if target is not None:
+        out["target"] = target
+    return out
+
+
 def run(quick: bool = False) -> dict:
     repeats = 2 if quick else 6
     figures = _publish_us(3 if quick else 5)
@@ -177,7 +195,8 @@ def _browser_figures(sync_playwright, chromium: str, repeats: int, seconds: floa
     trial = SweepTrial("sweep", "sweep", 3600.0, "Follow the target", frequency_hz=0.5, amplitude=0.5)
     with_page: dict[str, list[float]] = {m: [] for m in modes}
     without: dict[str, list[float]] = {m: [] for m in modes}
-    latency, frames = [], []
+    latency: dict[str, list[float]] = {m: [] for m in modes}
+    frames: dict[str, list[float]] = {m: [] for m in modes}
     load = [_load()]
     try:
         if loop_cpu is not None:
@@ -197,24 +216,20 @@ def _browser_figures(sync_playwright, chromium: str, repeats: int, seconds: floa
                     with_page[mode].append(_lateness_p99_us(seconds, hub))
                     page.wait_for_timeout(100)  # the last frames' reports come back
                     record = hub.end_trial(seconds)
-                    latency += [f.latency_ms for f in record.frames]
-                    frames += [f.frame_ms for f in record.frames if f.frame_ms > 0]
+                    latency[mode] += [f.latency_ms for f in record.frames]
+                    frames[mode] += [f.frame_ms for f in record.frames if f.frame_ms > 0]
             browser.close()
     finally:
         if loop_cpu is not None:
             os.sched_setaffinity(0, allowed)
     load.append(_load())
-    p99 = float(np.percentile(latency, 99)) if latency else math.nan
-    frame_median = statistics.median(frames) if frames else math.nan
     out = {
         "display_lateness_cost_same_cpu_us": _cost(with_page["same"], without["same"], repeats, SAME, None),
-        "display_latency_ms_p99": {
-            "median": p99, "unit": "ms", "target": "<= 25", "repeats": repeats, "frames": len(latency),
-            "baseline": {"name": "the page's median frame interval, same frames", "median": frame_median},
-            "ratio": p99 / frame_median if frame_median else math.inf,
-        },
-    }  # fmt: skip
-    for key in ("display_lateness_cost_same_cpu_us", "display_latency_ms_p99"):
+        "display_latency_ms_p99": _latency(latency[modes[0]], frames[modes[0]], repeats,
+                                           AWAY if modes[0] == "away" else SAME, "<= 25"),
+        "display_latency_same_cpu_ms_p99": _latency(latency["same"], frames["same"], repeats, SAME, None),
+    }
+    for key in ("display_lateness_cost_same_cpu_us", "display_latency_ms_p99", "display_latency_same_cpu_ms_p99"):
         out[key]["load_average"] = load
     if "away" in modes:
         out["display_lateness_cost_us"] = _cost(with_page["away"], without["away"], repeats, AWAY, "<= 50")

@@ -107,7 +107,8 @@
     for (const a of [-1, -0.5, 0, 0.5, 1]) {
       const x = xOf(a * scene.scale_deg * DEG, w);
       ctx.fillRect(x - k, y - (a === 0 ? 30 : 14) * k, 2 * k, (a === 0 ? 60 : 28) * k);
-      ctx.fillText(`${Math.round(Math.abs(a * scene.scale_deg))}°`, x, y + 52 * k);
+      const side = a === 1 ? " left" : a === -1 ? " right" : "";  // the ends say which way the wheel turns
+      ctx.fillText(`${Math.round(Math.abs(a * scene.scale_deg))}°${side}`, x, y + 52 * k);
     }
     if (scene.trial_type === "lock") {
       ctx.fillStyle = "#ff6b6b";
