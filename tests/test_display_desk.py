@@ -10,7 +10,9 @@ import pytest
 from protocol.console import Console
 from protocol.display.desk import RatingDesk
 from protocol.display.hub import DisplayHub
+from protocol.display.mirror import Mirror
 from protocol.display.scene import cue_times, segment_at, segments
+from protocol.display.slot import SIZE, StateSlot
 from protocol.ratings import Factor, PromptClosed, Scale
 from protocol.trials import LockTrial, ReturnTrial, SweepTrial
 
@@ -89,17 +91,33 @@ class _Event:
         self.condition_code, self.trial_id, self.target_rad = code, trial_id, None
 
 
+class _Wire:
+    """The hub's link, delivering each message straight to the display process's mirror (no process)."""
+
+    def __init__(self, mirror):
+        self.mirror = mirror
+
+    def send(self, message):
+        self.mirror.apply(message)
+
+    def request(self, message, kind, key, timeout):
+        return self.mirror.apply(message)
+
+
 def test_phase_events_drive_the_trial_screen_and_the_let_go_cue():
     hub = DisplayHub()
+    buffer = bytearray(SIZE)
+    mirror = Mirror(StateSlot(buffer))
+    hub.attach(_Wire(mirror), buffer)  # what the page is told goes through the hub's messages, as across processes
     trial = ReturnTrial("r", "return", 9.0, "", angle=math.radians(45), ramp_speed=math.radians(90), hold_s=1.0)
     hub.begin_trial(trial, code="A", attempt=1, index=1, count=1, lock_deg=120.0)
-    assert hub.phase_at(0.2)[0] == "steer"  # before any event: the trial's planned segments
+    assert mirror.phase_at(0.2)[0] == "steer"  # before any event: the trial's planned segments
     hub.on_phase(_Event("countdown", t=0.0, left=0.5, text="Get ready"))  # the pacer's first tick
     hub.tick(0.0, 0.0, 0.0, 0.0)
-    assert hub.phase_at(0.2)[:3] == ("countdown", "Get ready", pytest.approx(0.3))
+    assert mirror.phase_at(0.2)[:3] == ("countdown", "Get ready", pytest.approx(0.3))
     hub.on_phase(_Event("steer", t=0.5, left=5.0, text="Turn"))
     hub.on_phase(_Event("hold", t=0.6, left=3.0, text="Hold it"))
-    assert hub.phase_at(1.6) == ("hold", "Hold it", pytest.approx(2.0), pytest.approx(1.0))
+    assert mirror.phase_at(1.6) == ("hold", "Hold it", pytest.approx(2.0), pytest.approx(1.0))
     hub.tick(1.6, 0.7, 0.0, 0.78)  # the planned let-go (1.5 s) is not a cue once events pace the trial...
     hub.on_phase(_Event("let_go", t=2.4, left=5.0, text="Let go"))  # ... the event is
     record = hub.end_trial(4.0)

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from protocol.display.link import Link
-from protocol.display.scene import Segment, cue_times, phase_now, segments
+from protocol.display.scene import cue_times, segments
 from protocol.display.settings import DisplaySettings
 from protocol.display.slot import SIZE, StateSlot
 from protocol.trials import Trial
@@ -34,7 +34,6 @@ FRAMES_WAIT_S = 2.0  # how long end_trial waits for the display's process to han
 TRIAL_PHASES = frozenset({"countdown", "free", "steer", "hold", "let_go", "return", "lock", "follow", "auto"})
 #: Phase events outside a trial and the screen each shows (the rating form is the session's own scene).
 SCREENS = {"ready": "Get ready", "countdown": "Get ready", "rest": "Rest", "done": "Thank you"}
-DEG = math.pi / 180.0
 
 
 @dataclass(frozen=True)
@@ -81,8 +80,6 @@ class DisplayHub:
         self._version = 0
         self._generation = 0  # begin_trial's count: a state of an earlier trial is never drawn in this one
         self._scene: dict[str, Any] = {"kind": "ready", "title": "Please wait", "text": "The session starts soon."}
-        self._segments: list[Segment] = []
-        self._duration = 0.0
         self._key: str | None = None
         self._record = TrialDisplay()
         self._cues: list[tuple[str, float]] = []
@@ -140,7 +137,6 @@ class DisplayHub:
         """A screen outside a trial: ready, rest, rating, done (fields are sent to the page as they are)."""
         with self._lock:
             self._key = None
-            self._segments = []
             self._set_scene({"kind": kind, **fields})
 
     def show_rating(self, code: str, prompt: str, factors: Sequence[Any], scale: Any, values: dict[str, int], *,
@@ -162,12 +158,10 @@ class DisplayHub:
             self._generation += 1
             self._phase = None
             self._key = key
-            self._segments = segs
-            self._duration = float(trial.duration_s)
             self._record = TrialDisplay(pages=self.pages)
             self._cues = [(name, t) for t, name in cues]
             self._next_cue = self._cues[0][1] if self._cues else math.inf
-            self._send(("trial", self._generation, key, segs, self._duration))
+            self._send(("trial", self._generation, key, segs, float(trial.duration_s)))
             self._set_scene({
                 "kind": "trial", "key": key, "code": code, "trial_id": trial.trial_id, "trial_type": trial.trial_type,
                 "index": index, "count": count, "instruction": trial.instruction, "duration_s": trial.duration_s,
@@ -230,7 +224,6 @@ class DisplayHub:
             self._next_cue = math.inf
             self._cues = []
             self._key = None
-            self._segments = []
         reply = link.request(("end", key), "frames", key, FRAMES_WAIT_S) if link is not None and key else None
         if reply is not None:
             _, _, frames, pages = reply
@@ -265,10 +258,6 @@ class DisplayHub:
         """(version, scene): the screen the page should show now."""
         with self._lock:
             return self._version, self._scene
-
-    def phase_at(self, t: float) -> tuple[str, str, float, float]:
-        """(phase, cue text, seconds left in it, seconds since it began) of the current trial at trial time t."""
-        return phase_now(self._phase, self._segments, self._duration, t)
 
     # -- what the display's process reports ---------------------------------------------------
     def ready(self, page: int) -> bool:
