@@ -36,23 +36,24 @@ class Segment:
 def segments(trial: Trial) -> list[Segment]:
     """The trial's phases in order as planned (the first starts at 0); the pacer's phase events replace them."""
     start = trial.countdown_s
-    head = [Segment(0.0, "countdown", "Get ready")] if start > 0 else []
+    text = PHASE_TEXT
+    head = [Segment(0.0, "countdown", text[Phase.COUNTDOWN])] if start > 0 else []
     if isinstance(trial, ReturnTrial):
         reach = start + abs(trial.angle) / trial.ramp_speed
         return head + [Segment(start, "steer", f"Turn to {trial.angle / DEG:+.0f}°"),
-                       Segment(reach, "hold", "Hold the wheel still"),
-                       Segment(reach + trial.hold_s, "let_go", "Let go: hands off the wheel")]
+                       Segment(reach, "hold", text[Phase.HOLD]),
+                       Segment(reach + trial.hold_s, "let_go", text[Phase.LET_GO])]
     if isinstance(trial, LockTrial):
         side = "left" if trial.side > 0 else "right"
         contact = start + trial.lock_angle / trial.ramp_speed
         return head + [Segment(start, "lock", f"Turn {side} to the lock and push gently"),
-                       Segment(contact + trial.hold_s, "let_go", "Let go: hands off the wheel")]
+                       Segment(contact + trial.hold_s, "let_go", text[Phase.LET_GO])]
     if isinstance(trial, SweepTrial):
-        return head + [Segment(start, "follow", "Follow the target with the wheel")]
+        return head + [Segment(start, "follow", text[Phase.FOLLOW])]
     if isinstance(trial, Familiarisation):
-        return head + [Segment(start, "free", "Steer freely")]
+        return head + [Segment(start, "free", text[Phase.FREE])]
     if isinstance(trial, AutoReturnTrial):
-        return head + [Segment(start, "auto", "Hands off: the motor turns the wheel")]
+        return head + [Segment(start, "auto", text[Phase.AUTO])]
     return head + [Segment(start, "steer", trial.instruction or "Steer")]
 
 
