@@ -124,11 +124,6 @@ class AutoReturnTrial(Trial):
     def expected_s(self) -> float:
         return self.countdown_s + abs(self.angle) / self.speed + self.settle_s + 0.3 + self.record_s
 
-    def summarize(self, columns: Mapping[str, np.ndarray], lock_angle: float,
-                  steering_ratio: float | None = None) -> dict:
-        """Measured as a return (from the hand-off, where the target ends: conditions.metrics.MEASURED_AS)."""
-        return trial_measures(self.trial_type, columns, lock_angle=lock_angle, steering_ratio=steering_ratio)
-
 
 # ----------------------------------------------------------------------------- lock-to-lock
 

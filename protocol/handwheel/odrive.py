@@ -134,8 +134,7 @@ class OdriveHandwheel(DriveHandwheel):
 
     def _go_idle(self) -> None:
         """Zero torque and IDLE, awaiting (silently) a heartbeat that reports the axis out of closed loop."""
-        self._send_frame("Set_Input_Torque", Input_Torque=0.0)
-        self._send_frame("Set_Axis_State", Axis_Requested_State=cs.AXIS_STATE_IDLE)
+        self._shut_down()
         seen = self.heartbeats
         self._silent_for(3 * self._heartbeat_period_s(), until=lambda: self.heartbeats > seen and
                          self._axis_state != cs.AXIS_STATE_CLOSED_LOOP_CONTROL)
