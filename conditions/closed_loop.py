@@ -164,6 +164,8 @@ def _python_arrays(law, params, n, th_path, om_path, hand, hand_table, theta, om
     if motion:  # the motion's next sample of each tick
         th_path, om_path = th_path[1:].tolist(), om_path[1:].tolist()
     table = hand_table.tolist() if hand_table is not None else None
+    if type(hand) is HoldingHand:  # its constants read once, not by name every tick (HoldingHand.__call__)
+        hand = bind(holding_hand_torque, hand)
     wheel = bind(stick_slip_step, params.handwheel)
     wheel_motion = bind(motion_hand_torque, params.handwheel)
 

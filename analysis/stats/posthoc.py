@@ -31,14 +31,14 @@ def check_choice(posthoc: str, padjust: str) -> None:
 
 
 def adjust(p: np.ndarray, padjust: str) -> np.ndarray:
-    """The corrected p-values of one family, through statsmodels."""
-    from statsmodels.stats.multitest import multipletests  # statsmodels is heavy; only when there are pairs
-
+    """The corrected p-values of one family: Holm our own, the other corrections through statsmodels."""
     p = np.asarray(p, float)
     if p.size == 0:
         return p.copy()
     if padjust == "holm":
         return holm(p)
+    from statsmodels.stats.multitest import multipletests  # statsmodels is heavy; only for the other corrections
+
     return multipletests(p, method=padjust)[1]
 
 
