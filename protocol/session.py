@@ -51,7 +51,7 @@ from protocol.console import Console
 from protocol.display.desk import RatingDesk
 from protocol.display.frames import summarize as display_summary
 from protocol.display.frames import write_frames
-from protocol.display.hub import DisplayHub
+from protocol.display.hub import DONE_SCREEN, DisplayHub
 from protocol.display.server import DisplayServer
 from protocol.handwheel.canbus import free_log_path
 from protocol.handwheel.registry import CAN_DRIVERS, open_driver
@@ -969,8 +969,7 @@ class SessionRunner:
     def _finish(self, plan: SessionPlan, status: SessionStatus, reason: str = "") -> None:
         """Close the ledger slot first, then journal the end: a crash in between only leaves a resumable session."""
         if self.hub is not None:
-            self.hub.show("done", title="Thank you", text="This session is over. Please stay seated until the "
-                                                          "experimenter comes to you.")
+            self.hub.show("done", **DONE_SCREEN)
         digest = final_snapshot_digest(self.paths, status)  # journalled before settle rewrites session.json
         if status is SessionStatus.COMPLETED:
             schedule.confirm(self.study, self.paths.subject, self.paths.session)

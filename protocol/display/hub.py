@@ -34,6 +34,9 @@ FRAMES_WAIT_S = 2.0  # how long end_trial waits for the display's process to han
 TRIAL_PHASES = frozenset({"countdown", "free", "steer", "hold", "let_go", "return", "lock", "follow", "auto"})
 #: Phase events outside a trial and the screen each shows (the rating form is the session's own scene).
 SCREENS = {"ready": "Get ready", "countdown": "Get ready", "rest": "Rest", "done": "Thank you"}
+#: The last screen of a session, whatever ended it.
+DONE_SCREEN = {"title": "Thank you",
+               "text": "This session is over. Please stay seated until the experimenter comes to you."}
 
 
 @dataclass(frozen=True)

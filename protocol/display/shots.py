@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from protocol.display.hub import DisplayHub
+from protocol.display.hub import DONE_SCREEN, DisplayHub
 from protocol.display.server import DisplayServer
 from protocol.display.settings import DisplaySettings
 from protocol.participant import BEHAVIOURS
@@ -121,8 +121,7 @@ def take_screenshots(out_dir: Path, trials: Sequence[Trial], factors: Sequence[A
         values = {f.id: v for f, v in zip(factors, (7, 6, 8, 9, 7, 7, 7, 7))}
         hub.show_rating(CODE, "shots", factors, scale, values, allow_change=True, confirmed=False)
         shot("rating-confirm", "!document.querySelector('#review').hidden")
-        hub.show("done", title="Thank you", text="This session is over. Please stay seated until the experimenter "
-                                                 "comes to you.")
+        hub.show("done", **DONE_SCREEN)
         shot("done", "window.displayShown.phase === 'done'")
         browser.close()
     return written
